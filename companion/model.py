@@ -66,6 +66,8 @@ from typing import NamedTuple
 import numpy as np
 import yaml
 
+from .paths import MODEL_DIR
+
 __all__ = [
     "STATE_NAMES",
     "AXIS_STATE_NAMES",
@@ -85,7 +87,7 @@ STATE_NAMES = ("x", "phi_x", "x_dot", "phi_x_dot", "y", "phi_y", "y_dot", "phi_y
 AXIS_STATE_NAMES = ("pos", "phi", "vel", "phi_dot")
 
 #: The embedded default model: Table I of the paper.
-DEFAULT_MODEL_FILE = Path(__file__).resolve().parent.parent / "params" / "model" / "ur_paper.yaml"
+DEFAULT_MODEL_FILE = MODEL_DIR / "ur_paper.yaml"
 
 
 class ModelError(ValueError):
