@@ -11,6 +11,10 @@ from . import __version__
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMAND_MODULES = [
+    "companion.commands.design",
+    "companion.commands.analyze",
+    "companion.commands.reproduce",
+    "companion.commands.demo",
 ]
 
 
