@@ -126,7 +126,8 @@ def control_energy(t, u) -> float:
     applies it); the last sample carries no duration.
     """
     t, u = _as_series(t, u)
-    return float(np.sum(u[:-1] ** 2 * np.diff(t)))
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run: inf, reported as such
+        return float(np.sum(u[:-1] ** 2 * np.diff(t)))
 
 
 @dataclasses.dataclass(frozen=True)

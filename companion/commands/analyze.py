@@ -52,11 +52,22 @@ def _check_args(args) -> str | None:
         return "--accel-max must be a finite positive number"
     if abs(args.x0[1]) >= math.pi / 2:
         return "--x0 PHI must be within (-pi/2, pi/2) rad"
+    # Beyond these the run is not a swing-damping question any more (and floats overflow).
+    for value, limit, what in ((args.x0[0], 1e3, "--x0 X [m]"), (args.x0[2], 100.0, "--x0 V [m/s]"),
+                               (args.x0[3], 100.0, "--x0 PHIDOT [rad/s]"),
+                               (args.disturbance, 100.0, "--disturbance [m/s^2]")):
+        if abs(value) > limit:
+            return f"{what} must be within +/-{limit:g}; got {value:g}"
     return None
 
 
 def _t(v) -> str:
     return "never" if v is None else f"{v:.3f} s"
+
+
+def _n(v, fmt: str) -> str:
+    """A number for the text report; ``n/a`` for a non-finite one (``None`` after :func:`jsonable`)."""
+    return "n/a" if v is None else format(v + 0.0, fmt)  # + 0.0: no "-0.00000"
 
 
 def run(args) -> int:
@@ -96,11 +107,10 @@ def run(args) -> int:
     print(f"settling   phi 2%: {_t(res['settling_time_phi'])}, phi abs 0.001 rad: "
           f"{_t(res['settling_time_phi_abs'])}, x 0.01 m: {_t(res['settling_time_x'])}, "
           f"x 2%: {_t(res['settling_time_x_rel'])}")
-    print(f"peaks      |u| {res['peak_u']:.4f} m/s^2, overshoot x {res['overshoot_x']:.4f} m, "
-          f"|x| {res['peak_x']:.4f} m, energy {res['energy']:.4f} (m/s^2)^2 s")
-    ss = res["analytic_steady_state_x"]
-    print(f"steady     x {res['steady_state_x']:.5f} m (analytic {'n/a' if ss is None else f'{ss:.5f}'} m), "
-          f"phi {res['steady_state_phi']:.2e} rad")
+    print(f"peaks      |u| {_n(res['peak_u'], '.4f')} m/s^2, overshoot x {_n(res['overshoot_x'], '.4f')} m, "
+          f"|x| {_n(res['peak_x'], '.4f')} m, energy {_n(res['energy'], '.4f')} (m/s^2)^2 s")
+    print(f"steady     x {_n(res['steady_state_x'], '.5f')} m (analytic {_n(res['analytic_steady_state_x'], '.5f')} m), "
+          f"phi {_n(res['steady_state_phi'], '.2e')} rad")
     if res["stable"]:
         hi = res["gain_margin"][1]
         dm = res["delay_margin"]

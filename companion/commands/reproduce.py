@@ -113,10 +113,10 @@ def paper_claims(model=None, gainset=None) -> list[dict]:
 def format_table(rows) -> str:
     w0 = max(len(r["claim"]) for r in rows)
     w1 = max(len(r["paper"]) for r in rows)
-    lines = [f"{'claim':<{w0}}  {'paper':<{w1}}  ok   ours", "-" * (w0 + w1 + 60)]
-    for r in rows:
-        lines.append(f"{r['claim']:<{w0}}  {r['paper']:<{w1}}  {'yes' if r['holds'] else 'NO ':<3}  {r['ours']}")
-    return "\n".join(lines)
+    body = [f"{r['claim']:<{w0}}  {r['paper']:<{w1}}  {'yes' if r['holds'] else 'NO ':<3}  {r['ours']}"
+            for r in rows]
+    head = f"{'claim':<{w0}}  {'paper':<{w1}}  ok   ours"
+    return "\n".join([head, "-" * max(len(line) for line in [head] + body)] + body)
 
 
 def write_figures(model, K, out_dir) -> list[Path]:
