@@ -116,7 +116,7 @@ def format_table(rows) -> str:
     body = [f"{r['claim']:<{w0}}  {r['paper']:<{w1}}  {'yes' if r['holds'] else 'NO ':<3}  {r['ours']}"
             for r in rows]
     head = f"{'claim':<{w0}}  {'paper':<{w1}}  ok   ours"
-    return "\n".join([head, "-" * max(len(line) for line in [head] + body)] + body)
+    return "\n".join([head, "-" * min(110, max(len(line) for line in [head] + body))] + body)
 
 
 def write_figures(model, K, out_dir) -> list[Path]:
