@@ -383,15 +383,27 @@ def dump_gainset_yaml(gs: GainSet) -> str:
     return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=False, allow_unicode=True)
 
 
-def save_gainset(gainset: GainSet, path: str | os.PathLike) -> Path:
+def save_gainset(gainset: GainSet, path: str | os.PathLike, model: PendulumModel | None = None) -> Path:
     """Write a gain set atomically (temp file in the same folder + ``os.replace``).
 
-    The text is parsed back before it replaces anything, so an existing file
-    is never overwritten by one that would not load.
+    The text is parsed back and the gains are checked for stability on
+    ``model`` (default: the model the gain set names) before anything is
+    replaced, so a file is never written that :func:`load_gainset` would refuse.
+
+    Raises
+    ------
+    GainSetError
+        Malformed or destabilising gains, or a model file that cannot be loaded.
     """
     path = Path(path)
     text = dump_gainset_yaml(gainset)
     _parse(yaml.safe_load(text), str(path))
+    if model is None:
+        try:
+            model = gainset.model()
+        except ModelError as exc:
+            raise GainSetError(f"{path}: field 'model': {exc}") from None
+    validate_gains(gainset.K, model, where=str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -131,5 +131,13 @@ def test_save_refuses_malformed_and_keeps_existing(tmp_path, model):
     with pytest.raises(GainSetError):
         save_gainset(GainSet("", TABLE_IV_K), path)  # empty name would not load
     assert path.read_text() == before
+    with pytest.raises(GainSetError, match="unstable closed-loop poles"):
+        save_gainset(GainSet("unstable", [-1.0, 0, 0, 0]), path)
+    with pytest.raises(GainSetError, match="field 'model'"):
+        save_gainset(GainSet("nomodel", TABLE_IV_K, model_file="model/nope.yaml"), path)
+    with pytest.raises(GainSetError, match="must be finite"):
+        save_gainset(GainSet("nan", [np.nan, 0, 0, 0]), path)
+    assert path.read_text() == before
+    assert not list(tmp_path.glob(".*tmp"))
     with pytest.raises(GainSetError, match="shape"):
         GainSet("bad", np.zeros(3))
