@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "companion.commands.analyze",
     "companion.commands.reproduce",
     "companion.commands.demo",
+    "companion.commands.run",
 ]
 
 

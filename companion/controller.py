@@ -96,6 +96,8 @@ class VehicleStatus:
         (inf when one never arrived).
     link_ok : bool
         False when the autopilot's heartbeat is lost or it rebooted.
+    link_note : str
+        Why the link is not ok (for the message).
     """
 
     armed: bool
@@ -103,6 +105,7 @@ class VehicleStatus:
     mode_ok: bool
     telemetry_age: float
     link_ok: bool = True
+    link_note: str = "autopilot link lost"
 
 
 class Command(NamedTuple):
@@ -180,7 +183,7 @@ class Controller:
         if not s.enabled:
             return "disabled (PND_ENABLE=0)"
         if not status.link_ok:
-            return "autopilot link lost"
+            return status.link_note[:40]
         if not status.armed:
             return "disarmed"
         if not status.mode_ok:
