@@ -63,6 +63,8 @@ STREAM_GROUPS = {
 }
 PAYLOAD_SYSID = 2
 PAYLOAD_RATES = {"HEARTBEAT": 1.0, "GLOBAL_POSITION_INT": 10.0}
+FTP_NAK = 129
+FTP_ERR_FILE_NOT_FOUND = 10
 REBOOT_SILENCE = 1.0          # s without any message while "rebooting"
 TCP_BACKLOG_LIMIT = 1 << 20   # bytes queued for a client that does not read: drop it
 # ArduPilot's Location scaling: metres per 1e-7 degree of latitude.
@@ -412,7 +414,8 @@ class SitlServer:
                                              v.system_status, 3)
 
     def _msg_sys_status(self, noisy, nan):
-        return mav.MAVLink_sys_status_message(SYS_SENSORS, SYS_SENSORS, SYS_SENSORS, 100, 12600, 1000, 100,
+        # The GEOFENCE health bit says "not breached" (ArduPilot sets it with no fence).
+        return mav.MAVLink_sys_status_message(SYS_SENSORS, SYS_SENSORS, SYS_SENSORS | mav.MAV_SYS_STATUS_GEOFENCE, 100, 12600, 1000, 100,
                                               0, min(self.stats["bad_packets"], 65535), 0, 0, 0, 0)
 
     def _msg_attitude(self, noisy, nan):
@@ -614,9 +617,26 @@ class SitlServer:
             if msg.tc1 == 0:
                 now_ns = int(round((self.now - self.boot_t) * 1e9))
                 self.send(link, mav.MAVLink_timesync_message(now_ns, msg.ts1))
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp_nak(link, msg)
         elif kind == "MISSION_REQUEST_LIST":
             self.send(link, mav.MAVLink_mission_count_message(msg.get_srcSystem(), msg.get_srcComponent(), 0,
                                                               getattr(msg, "mission_type", 0)))
+
+    def _ftp_nak(self, link, msg) -> None:
+        """No MAVLink FTP here: NAK every request (FileNotFound) so ground stations
+        fall back to the parameter protocol at once."""
+        req = bytes(msg.payload)
+        seq = int.from_bytes(req[0:2], "little")
+        reply = bytearray(251)
+        reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        reply[2] = req[2]           # session
+        reply[3] = FTP_NAK
+        reply[4] = 1                # size: one error byte
+        reply[5] = req[3]           # req_opcode
+        reply[12] = FTP_ERR_FILE_NOT_FOUND
+        self.send(link, mav.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                   list(reply)))
 
     # -- commands ------------------------------------------------------------------
     def _ack(self, link, msg, command: int, result: int) -> None:

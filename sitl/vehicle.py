@@ -149,11 +149,18 @@ class Vehicle:
             if self.mode not in self.armable:
                 return self.refuse_result, f"Arm: mode {self.mode} not armable"
             self.armed = True
+            self._on_arming_change()
             return mav.MAV_RESULT_ACCEPTED, None
         if not self.armed:
             return self.refuse_result, "Disarm: already disarmed"
         self.armed = False
+        self._on_arming_change()
         return mav.MAV_RESULT_ACCEPTED, None
+
+    def _on_arming_change(self) -> None:
+        # ArduPilot: a vehicle on the ground keeps no guided target across arming.
+        if self.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            self.setpoint = None
 
     def set_mode(self, name: str, now: float) -> tuple[int, str | None]:
         if name not in self.selectable:
@@ -219,7 +226,7 @@ class ArduPilotVehicle(Vehicle):
         return b
 
     def on_setpoint(self, msg, now: float) -> None:
-        if self.mode != "GUIDED":
+        if self.mode != "GUIDED" or not self.armed:
             self.counters["ignored"] += 1
             return
         if msg.coordinate_frame not in _FRAMES_OK or not accel_only(msg.type_mask):

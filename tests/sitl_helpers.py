@@ -22,6 +22,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -51,7 +52,10 @@ class SitlProcess:
         if "--udpout" not in args:
             cmd += ["--no-udpout"]
         self.cmd = cmd
-        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        self.stderr_text = ""
+        # stderr goes to a file, not a pipe nobody drains (a full pipe would stall the stub).
+        self._err = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=self._err,
                                      env={**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"})
         self.ready = self._wait_ready(ready_timeout)
         fields = dict(f.split("=", 1) for f in self.ready.split()[1:])
@@ -86,11 +90,12 @@ class SitlProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout)
-        err = self.proc.stderr.read().decode(errors="replace") if self.proc.stderr else ""
-        for f in (self.proc.stdout, self.proc.stderr):
-            if f:
-                f.close()
-        return err
+        if not self._err.closed:
+            self._err.seek(0)
+            self.stderr_text = self._err.read().decode(errors="replace")
+            self._err.close()
+            self.proc.stdout.close()
+        return self.stderr_text
 
     @property
     def tcp_url(self) -> str:
