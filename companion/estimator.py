@@ -99,7 +99,7 @@ class EstimatorConfig:
     q_swing: float = 0.5
     q_dist: float = 0.05
     gate: float = 6.0
-    gate_reset: int = 5
+    gate_reset: int = 2
     max_lag: float = 0.1
     max_gap: float = 2.0
     reboot_jump: float = 1.0

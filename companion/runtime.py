@@ -356,6 +356,18 @@ class Runtime:
                 self.say(f"payload system {self.link.payload_system} did not acknowledge a stream request "
                          f"(it may stream GLOBAL_POSITION_INT on its own)")
         self._rate_check_at = time.monotonic() + self.cfg.rate_check_time
+        self._next_stream_check = time.monotonic() + self.cfg.rate_check_time + 1.0
+
+    def _rerequest_if_starved(self, now: float) -> None:
+        """An autopilot that rebooted, or a link that was reopened, streams at its defaults: ask again."""
+        hb = self._last_hb
+        if hb is None or now - hb.t_local > HEARTBEAT_TIMEOUT:
+            return
+        for name, hz in self.requested.items():
+            if self.link.measured_rate(name, 1.0, now) < 0.5 * hz:
+                self.event(now, f"{name} below half the requested rate: requesting streams again")
+                self._request_streams()
+                return
 
     def _check_rates(self):
         window = self.cfg.rate_check_time
@@ -464,6 +476,9 @@ class Runtime:
         if now >= self._rate_check_at:
             self._rate_check_at = math.inf
             self._check_rates()
+        if now >= self._next_stream_check:
+            self._next_stream_check = now + 1.0
+            self._rerequest_if_starved(now)
         if (self.cfg.status or self.out.isatty()) and now >= self._next_status:
             self._next_status = now + 0.2
             self._print_status()
