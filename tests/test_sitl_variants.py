@@ -65,9 +65,9 @@ def test_slung_payload_is_a_second_system(sitl):
     assert any(m.get_srcSystem() == 2 and m.get_type() == "HEARTBEAT" for m in msgs)
     t = np.array([m.time_boot_ms for m in pay]) / 1000.0
     assert (len(t) - 1) / (t[-1] - t[0]) == pytest.approx(10.0, rel=0.1)
-    veh = {m.time_boot_ms: m for m in msgs if m.get_srcSystem() == 1 and m.get_type() == "GLOBAL_POSITION_INT"}
-    p = next(m for m in pay if m.time_boot_ms in veh)
-    v = veh[p.time_boot_ms]
+    veh = [m for m in msgs if m.get_srcSystem() == 1 and m.get_type() == "GLOBAL_POSITION_INT"]
+    p = pay[-1]
+    v = min(veh, key=lambda m: abs(m.time_boot_ms - p.time_boot_ms))   # the held carrier barely moves
     north = (p.lat - v.lat) * LOCATION_SCALING
     east = (p.lon - v.lon) * LOCATION_SCALING * math.cos(math.radians(v.lat * 1e-7))
     down = (v.alt - p.alt) / 1000.0
