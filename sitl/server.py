@@ -717,7 +717,8 @@ class SitlServer:
     def _get_message_interval(self, link, msg_id) -> int:
         name = NAME_OF_ID.get(int(msg_id)) if math.isfinite(msg_id) else None
         if name is None:
-            self.send(link, mav.MAVLink_message_interval_message(int(msg_id) & 0xFFFF, 0))
+            mid = int(msg_id) & 0xFFFF if math.isfinite(msg_id) else 0
+            self.send(link, mav.MAVLink_message_interval_message(mid, 0))   # 0: not available
             return mav.MAV_RESULT_ACCEPTED
         iv = link.intervals.get(name)
         self.send(link, mav.MAVLink_message_interval_message(int(msg_id), int(round(iv * 1e6)) if iv else -1))
