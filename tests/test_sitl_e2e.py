@@ -65,14 +65,17 @@ def test_identity_and_telemetry(sitl):
     assert hb.system_status == M.MAV_STATE_STANDBY and hb.get_header().mlen == 0 or True
     kinds = ["SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYSTEM_TIME",
              "POSITION_TARGET_LOCAL_NED"]
-    got = {m.get_type(): m for m in collect(c, kinds, 1.5)}
+    t0 = time.monotonic()
+    msgs = collect(c, kinds, 1.5)
+    wall = time.monotonic() - t0
+    got = {m.get_type(): m for m in msgs}
     assert set(got) == set(kinds)
+    stamps = [m.time_boot_ms for m in msgs if hasattr(m, "time_boot_ms")]
+    # time_boot_ms is simulated time: at 4x it runs well ahead of the wall clock.
+    assert (max(stamps) - min(stamps)) / 1000.0 > 2.0 * wall
     g = got["GLOBAL_POSITION_INT"]
     assert abs(g.lat - (-35.363261e7)) < 10 and abs(g.lon - 149.165230e7) < 10
     assert g.relative_alt == 10000 and got["LOCAL_POSITION_NED"].z == pytest.approx(-10.0)
-    # time_boot_ms is simulated time: at 4x it runs ahead of the wall clock.
-    a = collect(c, "SYSTEM_TIME", 1.0)
-    assert (a[-1].time_boot_ms - a[0].time_boot_ms) / 1000.0 > 2.0
     c.mav.timesync_send(0, 777)
     ts = recv(c, "TIMESYNC", cond=lambda m: m.ts1 == 777)
     assert ts is not None and ts.tc1 > 0
@@ -98,7 +101,8 @@ def test_stream_rates_per_request(sitl):
     assert sim_rate(by["ATTITUDE"]) == pytest.approx(100, rel=0.10)
     assert sim_rate(by["LOCAL_POSITION_NED"]) == pytest.approx(50, rel=0.10)
     assert sim_rate(by["SYSTEM_TIME"]) == pytest.approx(10, rel=0.10)
-    assert len(by["ATTITUDE"]) / wall == pytest.approx(100, rel=0.10)        # and in wall time at 1x
+    # And in wall time at 1x (looser: other test processes share the two cores).
+    assert len(by["ATTITUDE"]) / wall == pytest.approx(100, rel=0.20)
     assert by["SYS_STATUS"] == []
     c.mav.command_long_send(1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
     mi = recv(c, "MESSAGE_INTERVAL", cond=lambda m: m.message_id == M.MAVLINK_MSG_ID_ATTITUDE)

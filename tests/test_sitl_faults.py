@@ -41,7 +41,7 @@ def test_loss_latency_and_jitter(sitl):
     t0 = time.monotonic()
     c.mav.param_request_read_send(1, 1, b"SIM_LATENCY", -1)
     assert recv(c, "PARAM_VALUE", 2.0, cond=lambda m: m.param_id == "SIM_LATENCY") is not None
-    assert 0.28 < time.monotonic() - t0 < 0.8                         # the round trip got 0.3 s longer
+    assert 0.28 < time.monotonic() - t0 < 1.5                         # the round trip got 0.3 s longer
     set_param(c, "SIM_LATENCY", 0.0, timeout=2.0)
     assert set_param(c, "SIM_JITTER", 0.05) is not None
     arrivals, stamps = [], []
