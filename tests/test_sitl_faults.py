@@ -37,11 +37,13 @@ def test_loss_latency_and_jitter(sitl):
         if recv(c, "PARAM_VALUE", 0.3, cond=lambda m: m.param_id == "SIM_LOSS_PCT" and m.param_value == 0):
             break
     assert set_param(c, "SIM_LATENCY", 0.3) is not None
-    time.sleep(0.4)
-    t0 = time.monotonic()
+    # Measured in simulated time (robust to a loaded machine): the newest ATTITUDE
+    # before the request and the first one after its answer are >= 0.3 s apart.
+    before = collect(c, "ATTITUDE", 0.5)[-1].time_boot_ms
     c.mav.param_request_read_send(1, 1, b"SIM_LATENCY", -1)
-    assert recv(c, "PARAM_VALUE", 2.0, cond=lambda m: m.param_id == "SIM_LATENCY") is not None
-    assert 0.28 < time.monotonic() - t0 < 1.5                         # the round trip got 0.3 s longer
+    assert recv(c, "PARAM_VALUE", 3.0, cond=lambda m: m.param_id == "SIM_LATENCY") is not None
+    after = recv(c, "ATTITUDE", 2.0).time_boot_ms
+    assert 0.29 <= (after - before) / 1000.0 < 0.8
     set_param(c, "SIM_LATENCY", 0.0, timeout=2.0)
     assert set_param(c, "SIM_JITTER", 0.05) is not None
     arrivals, stamps = [], []
