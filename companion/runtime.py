@@ -283,7 +283,7 @@ class Runtime:
         self._setup_params(model, gainset)
         self.payload_mode = self.params["PND_SOURCE"] >= 0.5
         self.period = 1.0 / self.params["PND_RATE_HZ"]
-        est_cfg = EstimatorConfig(q_swing=0.1, sigma_phi=4e-3) if self.payload_mode else EstimatorConfig()
+        est_cfg = EstimatorConfig(q_swing=0.1, sigma_phi=1.5e-3) if self.payload_mode else EstimatorConfig()
         self.estimator = SwingEstimator(model, est_cfg)
         if cfg.tlog:
             try:
@@ -593,7 +593,9 @@ class Runtime:
             link_ok, note = False, f"no heartbeat for {hb_age:.1f}s"
         elif now < self._reboot_until:
             link_ok, note = False, "autopilot rebooted"
-        age = now - min(self._arrival["angle"], self._arrival["position"])
+        # The age the telemetry will have at the next step: so no command goes out on telemetry older than
+        # PND_TIMEOUT (the zero setpoint goes at most one period early rather than one period late).
+        age = now - min(self._arrival["angle"], self._arrival["position"]) + self.period
         return VehicleStatus(armed=bool(hb and hb.armed), mode=hb.mode if hb else "unknown",
                              mode_ok=bool(hb and hb.mode == self.guided_mode), telemetry_age=age,
                              link_ok=link_ok, link_note=note or "autopilot link lost")
@@ -604,10 +606,7 @@ class Runtime:
         self.stats["steps"] += 1
         status = self._status(now)
         cmd = self.controller.step(status, self.estimator, self._clock.boot_time(now))
-        if cmd.send:
-            self.link.send_accel_setpoint(float(cmd.accel[0]), float(cmd.accel[1]))
-            self.stats["setpoints"] += 1
-        if cmd.message:
+        if cmd.message:  # first, so a log reads "why" before the setpoint that follows from it
             engaged = cmd.message == "PND: engaged"
             self.stats["engagements" if engaged else "disengagements"] += 1
             sev = mavlink2.MAV_SEVERITY_NOTICE if engaged else mavlink2.MAV_SEVERITY_WARNING
@@ -615,6 +614,9 @@ class Runtime:
             for g in self.gcs_links:
                 self._gcs_send(g, mavlink2.MAVLink_statustext_message(sev, cmd.message.encode("ascii", "replace")))
             self.event(now, cmd.message)
+        if cmd.send:
+            self.link.send_accel_setpoint(float(cmd.accel[0]), float(cmd.accel[1]))
+            self.stats["setpoints"] += 1
         self.last_cmd = cmd
         return cmd
 
@@ -645,6 +647,11 @@ class Runtime:
                 self.controller.engaged = False
                 self.event(time.monotonic(), "PND: off: companion stopping")
         finally:
+            if getattr(self, "estimator", None) is not None:
+                self.say("estimator samples: " + " ".join(f"{k}={v}" for k, v in self.estimator.counts.items()))
+            if self.link is not None:
+                self.say("link: " + " ".join(f"{k}={v}" for k, v in self.link.counts.items())
+                         + " " + " ".join(f"{k}={v}" for k, v in self.stats.items()))
             if self.tlog is not None:
                 self.tlog.close()
             if self.link is not None:
