@@ -55,13 +55,25 @@ def test_default_run_beats_table_iv_within_limits(default_run):
     rep = closed_loop_report(model, load_gainset(out).K[0])  # recomputed, not trusted from the file
     assert rep == pytest.approx(summary["metrics"], rel=1e-9)
     assert rep["peak_u"] <= 0.78 + 1e-12
-    assert rep["settling_time"] < TABLE_IV_SETTLING
-    assert rep["settling_time_both"] < TABLE_IV_SETTLING
+    assert rep["settling_time"] <= 2.4  # the acceptance target for D = 2 (Table IV: 2.84 s)
+    assert rep["settling_time_both"] <= 2.4
     assert rep["position_excursion"] <= 0.05
     assert rep["position_after"] <= 0.01
     assert rep["delay_margin"] >= 0.1
     table_iv = closed_loop_report(model, lqr(model, [7.4158, 20.2363, 0, 0], 0.1).K)
     assert table_iv["settling_time"] == pytest.approx(TABLE_IV_SETTLING, abs=0.02)
+
+
+def test_full_space_meets_its_target(tmp_path):
+    # Acceptance, --space full with the default Table II budget: into 1 mrad within 1.8 s.
+    out = tmp_path / "full.yaml"
+    p = tune("--seed", "1", "--space", "full", "--json", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    rep = closed_loop_report(load_model(), load_gainset(out).K[0])
+    assert rep["settling_time"] <= 1.8 and rep["settling_time_both"] <= 1.8
+    assert rep["peak_u"] <= 0.78 + 1e-12
+    assert rep["position_excursion"] <= 0.05 and rep["position_after"] <= 0.01
+    assert rep["delay_margin"] >= 0.1
 
 
 def test_budget_caps_evaluations_and_pso_runs(tmp_path):

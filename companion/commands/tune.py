@@ -34,6 +34,7 @@ from ..gains import GainSet, GainSetError, save_gainset
 from ..model import ModelError
 from ..paths import GAINS_DIR
 from ..tuning import abc_minimize, pso_minimize
+from ..tuning.blas import limit_blas_threads
 from ..tuning.objectives import SEARCH_SPACES, ObjectiveError, closed_loop_report, load_objective
 
 ALGORITHMS = ("abc", "pso")
@@ -104,6 +105,7 @@ def tune(algo: str, objective, *, seed: int, budget: int | None = None, callback
 
 
 def run(args) -> int:
+    limit_blas_threads(1)  # tiny matrices: BLAS threads only slow the tuner down (companion/tuning/blas.py)
     try:
         objective = load_objective(args.objective, args.space)
         settings = settings_for(args.algo, args.budget)

@@ -22,9 +22,9 @@ scenarios:             # 8-state x0 = [x, phi_x, x_dot, phi_x_dot, y, phi_y, y_d
   - {name: both_axes, x0: [0, 0.05, 0, 0, 0, 0.05, 0, 0], weight: 1.0}
 
 criterion:
-  time_power: 3.0          # terms weighted by (t / T)^p: late errors cost most
+  time_power: 1.0          # terms weighted by (t / T)^p: late errors cost more
   outside_weight: 1.0      # time the swing spends outside its settling band
-  angle_band: 0.00095      # [rad] settling band: 5 % inside the 1 mrad acceptance band (margin for dt)
+  angle_band: 0.00098      # [rad] settling band: 2 % inside the 1 mrad acceptance band (margin for dt)
   angle_weight: 0.01       # log(1 + |phi| / angle_band): ranks designs inside the same band time
   position_weight: 0.01    # log(1 + |pos| / position_band)
   position_band: 0.01      # [m]
