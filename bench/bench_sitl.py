@@ -4,6 +4,8 @@
   LOCAL_POSITION_NED at 50 Hz (simulated) streamed to a TCP client that reads
   everything: simulated seconds per wall second, from the client's arrival
   times and the messages' ``time_boot_ms``.  Target (issue 4): >= 100x.
+* the same machine's plain ``time.sleep`` wake-up jitter, for scale: on a
+  shared, loaded machine it bounds what any user-space pacing can achieve.
 * telemetry period jitter at ``--speedup 1``: ATTITUDE at 50 Hz, the arrival
   interval at the client minus 20 ms (includes loopback and the client's own
   scheduling, so it is an upper bound on the stub's send jitter).  Target:
@@ -129,6 +131,17 @@ def jitter(wall_s: float):
     return np.diff(a[keep]), np.diff(np.array(stamps)[keep])
 
 
+def machine_wakeup_jitter(n: int = 500) -> np.ndarray:
+    """Oversleep [ms] of a plain 20 ms sleep in this process: what the machine itself
+    allows (other processes share the cores), independent of the stub."""
+    over = []
+    for _ in range(n):
+        t = time.monotonic()
+        time.sleep(0.020)
+        over.append(time.monotonic() - t - 0.020)
+    return np.array(over) * 1e3
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rates", default="400,200,100", help="physics rates [Hz] for the speed test")
@@ -151,6 +164,9 @@ def main(argv=None) -> int:
           f"time_boot_ms spacing {np.unique(stamp_gaps).tolist()} ms")
     print(f"1x period jitter |interval - 20 ms|: p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {worst:.3f} ms  "
           f"({'meets' if p99 < TARGET_P99_MS else 'MISSES'} p99 < {TARGET_P99_MS} ms)")
+    base = machine_wakeup_jitter(int(min(args.jitter_s, 10.0) / 0.02))
+    print(f"machine baseline, plain sleep(20 ms) oversleep: p50 {np.percentile(base, 50):.3f} ms, "
+          f"p99 {np.percentile(base, 99):.3f} ms, max {base.max():.3f} ms  (load average {os.getloadavg()[0]:.2f})")
     if args.plot:
         import matplotlib
 

@@ -394,7 +394,9 @@ class SitlServer:
 
     # -- telemetry ------------------------------------------------------------------
     def time_boot_ms(self) -> int:
-        return int(round((self.now - self.boot_t) * 1000.0)) & 0xFFFFFFFF
+        # Floor, like millis(); the epsilon keeps float error on the 2.5 ms grid from
+        # flipping a stamp by 1 ms.
+        return int(max(0.0, self.now - self.boot_t) * 1000.0 + 1e-6) & 0xFFFFFFFF
 
     def _noise(self, std: float, n: int = 1):
         return self.rng.normal(0.0, std, n) if std > 0 else np.zeros(n)
