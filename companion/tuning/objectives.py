@@ -122,6 +122,26 @@ class SearchSpace:
         r = np.full(len(X), self.fixed_r) if self.fixed_r is not None else W[:, len(self.q_index)]
         return q, r
 
+    def encode(self, q, r) -> np.ndarray:
+        """Decision vector (D,) of weights ``diag(Q)`` (4,) and ``R``; inverse of :meth:`decode`.
+
+        Raises ValueError when the weights are not in this space (fixed entries
+        differ, or a zero weight in a log space).
+        """
+        q = np.asarray(q, dtype=float).reshape(4)
+        free = list(self.q_index)
+        fixed = [i for i in range(4) if i not in free]
+        if not np.allclose(q[fixed], np.asarray(self.fixed_q)[fixed]) or (
+                self.fixed_r is not None and not np.isclose(r, self.fixed_r)):
+            raise ValueError(f"weights Q={q.tolist()}, R={r} are not in space '{self.name}'")
+        w = list(q[free]) + ([] if self.fixed_r is not None else [float(r)])
+        w = np.array(w)
+        if self.log:
+            if np.any(w <= 0):
+                raise ValueError(f"space '{self.name}' is logarithmic: weights must be > 0")
+            return np.log10(w)
+        return w
+
     def describe(self) -> dict:
         return {"name": self.name, "variables": list(self.names), "bounds": [list(b) for b in self.bounds],
                 "log10": self.log, "fixed_q": list(self.fixed_q), "fixed_r": self.fixed_r}
