@@ -284,10 +284,11 @@ class SitlServer:
         self.sel.register(s, selectors.EVENT_READ, ("accept", None))
 
     def _open_udpout(self, dest) -> None:
+        host = socket.gethostbyname(dest[0])        # replies are matched on the numeric address
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind((dest[0], 0))
+        s.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
         s.setblocking(False)
-        link = Link(self, "udpout", sock=s, peer=tuple(dest))
+        link = Link(self, "udpout", sock=s, peer=(host, int(dest[1])))
         self.udp_socks.append(s)
         self.links.append(link)
         self.sel.register(s, selectors.EVENT_READ, ("udp", link))
@@ -480,7 +481,8 @@ class SitlServer:
         due = link.payload_due
         if now >= due["HEARTBEAT"]:
             due["HEARTBEAT"] = _advance(due["HEARTBEAT"], 1.0 / PAYLOAD_RATES["HEARTBEAT"], now)
-            self.send(link, mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GENERIC, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+            # As ArduPilot's SIM_SlungPayload: an AIRSHIP with no autopilot.
+            self.send(link, mav.MAVLink_heartbeat_message(mav.MAV_TYPE_AIRSHIP, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                                           mav.MAV_STATE_ACTIVE, 3), payload=True)
         if now >= due["GLOBAL_POSITION_INT"]:
             due["GLOBAL_POSITION_INT"] = _advance(due["GLOBAL_POSITION_INT"], 1.0 / PAYLOAD_RATES["GLOBAL_POSITION_INT"], now)
