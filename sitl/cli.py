@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         ready = server.open()
     except (OSError, ValueError) as exc:
-        print(f"pendulum-sitl: cannot open endpoints: {exc}", file=sys.stderr)
+        print(f"pendulum-sitl: cannot start: {exc}", file=sys.stderr)
         server.close()
         return 2
     signal.signal(signal.SIGTERM, server.request_stop)

@@ -248,14 +248,18 @@ class SitlServer:
     def open(self) -> str:
         """Open every endpoint; return the READY line (without newline)."""
         c = self.cfg
-        if c.tcp is not None:
-            self._open_tcp(c.tcp)
-        for dest in c.udpout:
-            self._open_udpout(dest)
-        if c.udpin is not None:
-            self._open_udpin(c.udpin)
+        for kind, addr, opener in ([("tcp", c.tcp, self._open_tcp)] if c.tcp is not None else []) \
+                + [("udpout", d, self._open_udpout) for d in c.udpout] \
+                + ([("udpin", c.udpin, self._open_udpin)] if c.udpin is not None else []):
+            try:
+                opener(addr)
+            except OSError as exc:
+                raise OSError(f"--{kind} {addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
         if c.log is not None:
-            log = open_log(c.log, clock=lambda: self.unix0 + self.now)
+            try:
+                log = open_log(c.log, clock=lambda: self.unix0 + self.now)
+            except OSError as exc:
+                raise OSError(f"--log {c.log}: {exc.strerror or exc}") from None
             if isinstance(log, CsvLog):
                 self.csv = log
             else:

@@ -234,7 +234,8 @@ def test_parameter_list_get_set(sitl):
 def test_bad_command_line_is_refused():
     run = [sys.executable, "-m", "sitl", "--no-udpout", "--tcp", "127.0.0.1:0", "--duration", "0.1"]
     for extra, needle in ((["--param", "NOPE=1"], "NOPE"), (["--param", "SIM_LOSS_PCT=101"], "SIM_LOSS_PCT"),
-                          (["--model", "/nonexistent.yaml"], "nonexistent"), (["--swing", "2", "0"], "swing")):
+                          (["--model", "/nonexistent.yaml"], "nonexistent"), (["--swing", "2", "0"], "swing"),
+                          (["--log", "/nonexistent/x.csv"], "--log"), (["--log", "x.txt"], ".csv or .tlog")):
         p = subprocess.run(run + extra, cwd=REPO, capture_output=True, text=True, timeout=20)
         assert p.returncode == 2 and needle in p.stderr, (extra, p.stderr)
 
