@@ -62,6 +62,7 @@ STREAM_GROUPS = {
     mav.MAV_DATA_STREAM_EXTRA3: ("SYSTEM_TIME",),
 }
 PAYLOAD_SYSID = 2
+_LINK_ACTIONS = ("SIM_NAN", "SIM_GARBAGE", "SIM_LINK_CLOSE", "SIM_REBOOT")
 PAYLOAD_RATES = {"HEARTBEAT": 1.0, "GLOBAL_POSITION_INT": 10.0}
 FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
@@ -193,6 +194,7 @@ class SitlServer:
         self.addresses: dict = {}
         self.stats = {"steps": 0, "overruns": 0, "bad_packets": 0, "rx_packets": 0, "ignored": 0}
         self._stop = False
+        self._opened = False
         self._msg_cache: dict = {}
         self.plant.kick(*c.swing)
         self.params.set_quiet("SIM_SWING_X", c.swing[0])
@@ -211,6 +213,9 @@ class SitlServer:
 
     def _apply_pending(self) -> None:
         pending, self._pending = self._pending, []
+        if not self._opened:   # --param link faults wait until the endpoints exist
+            self._pending = [(n, v) for n, v in pending if n in _LINK_ACTIONS]
+            pending = [(n, v) for n, v in pending if n not in _LINK_ACTIONS]
         p, plant, now = self.params, self.plant, self.now
         for link in list(self.links):
             self._flush(link)   # PARAM_VALUE echoes leave before a close or reboot
@@ -266,6 +271,7 @@ class SitlServer:
                 self.log_link = Link(self, "log", label=c.log)
                 self.log_link.file = log
                 self._set_log_rates(self.log_link)
+        self._opened = True
         parts = ["READY", f"tcp={'%s:%d' % self.addresses['tcp'] if 'tcp' in self.addresses else 'none'}",
                  "udpout=" + (",".join("%s:%d" % d for d in c.udpout) or "none"),
                  f"udpin={'%s:%d' % self.addresses['udpin'] if 'udpin' in self.addresses else 'none'}",
