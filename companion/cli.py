@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "companion.commands.reproduce",
     "companion.commands.demo",
     "companion.commands.run",
+    "companion.commands.params",
     "companion.commands.tune",
     "companion.commands.compare_optimizers",
 ]

@@ -113,13 +113,14 @@ def build_param_table(model: PendulumModel, persist_path=None, on_set=None) -> P
 
     def gain_validator(name):
         def check(v):
-            if holder["table"]["PND_ENABLE"] < 0.5:
+            # While the persisted file loads, values are only range-checked; the whole set is checked after.
+            if "table" not in holder or holder["table"]["PND_ENABLE"] < 0.5:
                 return None
             return stability_error(gains_with(name, v), f"{name} {v:g}")
         return check
 
     def enable_validator(v):
-        if v >= 0.5:
+        if v >= 0.5 and "table" in holder:
             return stability_error(gains_with(), "PND_ENABLE 1")
         return None
 
@@ -532,12 +533,12 @@ class Runtime:
             reply = self.protocol.handle(msg)
             if reply is None:
                 return
-            for m in reply.to_sender:
-                self._send_on(origin, m)
-            for m in reply.to_all:
+            for m in reply.to_all:  # the echo first, then the STATUSTEXT that explains a refusal
                 self.link.send(m)
                 for g in self.gcs_links:
                     self._gcs_send(g, m)
+            for m in reply.to_sender:
+                self._send_on(origin, m)
             if reply.error:
                 self.say(f"parameter refused: {reply.error}")
         elif kind == "STATUSTEXT" and origin is self.link:
