@@ -11,10 +11,7 @@ import math
 
 from companion.mavlink.params import INT32, REAL32, ParamSpec, ParamTable
 
-__all__ = ["build_params", "ONE_SHOT"]
-
-#: Trigger parameters that fire once and then read back 0.
-ONE_SHOT = ("SIM_NAN", "SIM_GARBAGE", "SIM_REBOOT")
+__all__ = ["build_params"]
 
 _INF = math.inf
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 import selectors
 import socket
 import sys
@@ -31,14 +32,14 @@ import time
 
 import numpy as np
 
-from companion.conventions import body_rates_from_phi, phi_to_attitude, rod_direction_from_phi
 from companion.mavlink.params import ParamProtocol
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from .faults import FaultState, OutQueue
 from .log import CsvLog, open_log
-from .parameters import ONE_SHOT, build_params
+from .parameters import build_params
 from .plant import InnerLoopConfig, Plant, hold_command
+from .telemetry import Telemetry
 from .vehicle import PX4Vehicle, make_vehicle
 
 __all__ = ["SitlConfig", "SitlServer", "STREAMS", "DEFAULT_RATES", "STREAM_GROUPS", "PAYLOAD_SYSID"]
@@ -68,14 +69,6 @@ FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
 REBOOT_SILENCE = 1.0          # s without any message while "rebooting"
 TCP_BACKLOG_LIMIT = 1 << 20   # bytes queued for a client that does not read: drop it
-# ArduPilot's Location scaling: metres per 1e-7 degree of latitude.
-LOCATION_SCALING = 0.011131884502145034
-SYS_SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-               | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-               | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-               | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-               | mav.MAV_SYS_STATUS_AHRS)
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
@@ -181,9 +174,11 @@ class SitlServer:
         self.params = build_params(c.autopilot, c.vehicle, on_set=self._on_param_set)
         self.protocol = ParamProtocol(self.params, system_id=self.sysid, component_id=mav.MAV_COMP_ID_AUTOPILOT1,
                                       encoding="bytewise" if c.autopilot == "px4" else "cast")
-        self.faults = FaultState(self.params, rng=__import__("random").Random(c.seed))
+        self.faults = FaultState(self.params, rng=random.Random(c.seed))
         self.plant = Plant(c.model, 1.0 / c.rate_hz, InnerLoopConfig())
         self.vehicle = make_vehicle(c.autopilot, self.params)
+        self.telemetry = Telemetry(self.plant, self.vehicle, self.params, c.home, c.vehicle == "slung",
+                                   c.model.length, self.rng, self.unix0)
         self.target = None
         self.links: list[Link] = []
         self.log_link: Link | None = None
@@ -195,7 +190,6 @@ class SitlServer:
         self.stats = {"steps": 0, "overruns": 0, "bad_packets": 0, "rx_packets": 0, "ignored": 0}
         self._stop = False
         self._opened = False
-        self._msg_cache: dict = {}
         self.plant.kick(*c.swing)
         self.params.set_quiet("SIM_SWING_X", c.swing[0])
         self.params.set_quiet("SIM_SWING_Y", c.swing[1])
@@ -404,89 +398,6 @@ class SitlServer:
         self.send_all(mav.MAVLink_statustext_message(severity, text[:50].encode("ascii", "replace")))
 
     # -- telemetry ------------------------------------------------------------------
-    def time_boot_ms(self) -> int:
-        # Floor, like millis(); the epsilon keeps float error on the 2.5 ms grid from
-        # flipping a stamp by 1 ms.
-        return int(max(0.0, self.now - self.boot_t) * 1000.0 + 1e-6) & 0xFFFFFFFF
-
-    def _noise(self, std: float, n: int = 1):
-        return self.rng.normal(0.0, std, n) if std > 0 else np.zeros(n)
-
-    def build(self, name: str, noisy: bool = True, nan: bool = False):
-        """The message ``name`` for the current step (cached per step)."""
-        key = (name, noisy, nan)
-        msg = self._msg_cache.get(key)
-        if msg is None:
-            msg = getattr(self, "_msg_" + name.lower())(noisy, nan)
-            self._msg_cache[key] = msg
-        return msg
-
-    def _msg_heartbeat(self, noisy, nan):
-        v = self.vehicle
-        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, v.autopilot, v.base_mode(), v.custom_mode(),
-                                             v.system_status, 3)
-
-    def _msg_sys_status(self, noisy, nan):
-        # The GEOFENCE health bit says "not breached" (ArduPilot sets it with no fence).
-        return mav.MAVLink_sys_status_message(SYS_SENSORS, SYS_SENSORS, SYS_SENSORS | mav.MAV_SYS_STATUS_GEOFENCE, 100, 12600, 1000, 100,
-                                              0, min(self.stats["bad_packets"], 65535), 0, 0, 0, 0)
-
-    def _msg_attitude(self, noisy, nan):
-        p = self.params
-        if self.cfg.vehicle == "slung":
-            roll = pitch = p_ = q = r = 0.0      # the carrier stays level
-        else:
-            s = self.plant.state
-            roll, pitch = (float(a) for a in phi_to_attitude(s[1], s[5]))
-            p_, q, r = (float(a) for a in body_rates_from_phi(s[1], s[5], s[3], s[7]))
-        if noisy:
-            na, nr = self._noise(p["SIM_NOISE_ANG"], 2), self._noise(p["SIM_NOISE_RATE"], 3)
-            roll, pitch = roll + na[0], pitch + na[1]
-            p_, q, r = p_ + nr[0], q + nr[1], r + nr[2]
-        if nan:
-            roll = pitch = p_ = q = float("nan")
-        return mav.MAVLink_attitude_message(self.time_boot_ms(), roll, pitch, 0.0, p_, q, r)
-
-    def _position(self, noisy):
-        pos = self.plant.pos.copy()
-        if noisy:
-            pos += self._noise(self.params["SIM_NOISE_POS"], 2)
-        return pos
-
-    def _msg_local_position_ned(self, noisy, nan):
-        pos, vel = self._position(noisy), self.plant.vel
-        return mav.MAVLink_local_position_ned_message(self.time_boot_ms(), pos[0], pos[1], -self.params["SIM_HOVER_ALT"],
-                                                      vel[0], vel[1], 0.0)
-
-    def _latlon(self, north: float, east: float) -> tuple[int, int]:
-        lat0, lon0, _ = self.cfg.home
-        lat = lat0 * 1e7 + north / LOCATION_SCALING
-        lon = lon0 * 1e7 + east / (LOCATION_SCALING * math.cos(math.radians(lat0)))
-        return int(round(lat)), int(round(lon))
-
-    def _msg_global_position_int(self, noisy, nan):
-        pos, vel = self._position(noisy), self.plant.vel
-        lat, lon = self._latlon(pos[0], pos[1])
-        h = self.params["SIM_HOVER_ALT"]
-        return mav.MAVLink_global_position_int_message(
-            self.time_boot_ms(), lat, lon, int(round((self.cfg.home[2] + h) * 1000)), int(round(h * 1000)),
-            int(round(vel[0] * 100)), int(round(vel[1] * 100)), 0, 0)
-
-    def _msg_system_time(self, noisy, nan):
-        return mav.MAVLink_system_time_message(int((self.unix0 + self.now) * 1e6), self.time_boot_ms())
-
-    def _msg_position_target_local_ned(self, noisy, nan):
-        tg = self.target
-        z = -self.params["SIM_HOVER_ALT"]
-        if tg is None or tg.source == "hold":
-            hp = tg.hold_pos if tg is not None else self.plant.pos
-            return mav.MAVLink_position_target_local_ned_message(
-                self.time_boot_ms(), mav.MAV_FRAME_LOCAL_NED, tg.type_mask if tg else 0x0DC0,
-                hp[0], hp[1], z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        return mav.MAVLink_position_target_local_ned_message(
-            self.time_boot_ms(), mav.MAV_FRAME_LOCAL_NED, tg.type_mask, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-            float(tg.accel[0]), float(tg.accel[1]), 0.0, 0.0, 0.0)
-
     def _payload_messages(self, link: Link, now: float) -> None:
         due = link.payload_due
         if now >= due["HEARTBEAT"]:
@@ -496,23 +407,7 @@ class SitlServer:
                                                           mav.MAV_STATE_ACTIVE, 3), payload=True)
         if now >= due["GLOBAL_POSITION_INT"]:
             due["GLOBAL_POSITION_INT"] = _advance(due["GLOBAL_POSITION_INT"], 1.0 / PAYLOAD_RATES["GLOBAL_POSITION_INT"], now)
-            self.send(link, self.build("PAYLOAD_POSITION", noisy=link.kind != "log"), payload=True)
-
-    def _msg_payload_position(self, noisy, nan):
-        s, L = self.plant.state, self.cfg.model.length
-        px, py, wx, wy = s[1], s[5], s[3], s[7]
-        e = rod_direction_from_phi(px, py)
-        # d e / dt from the rod direction's partial derivatives (geometry only).
-        de_dx = np.array([math.cos(py) * math.cos(px), 0.0, -math.cos(py) * math.sin(px)])
-        de_dy = np.array([-math.sin(py) * math.sin(px), math.cos(py), -math.sin(py) * math.cos(px)])
-        pos = np.array([s[0], s[4], -self.params["SIM_HOVER_ALT"]]) + L * e
-        vel = np.array([s[2], s[6], 0.0]) + L * (de_dx * wx + de_dy * wy)
-        if noisy:
-            pos[:2] += self._noise(self.params["SIM_NOISE_POS"], 2)
-        lat, lon = self._latlon(pos[0], pos[1])
-        return mav.MAVLink_global_position_int_message(
-            self.time_boot_ms(), lat, lon, int(round((self.cfg.home[2] - pos[2]) * 1000)), int(round(-pos[2] * 1000)),
-            int(round(vel[0] * 100)), int(round(vel[1] * 100)), int(round(vel[2] * 100)), 0)
+            self.send(link, self.telemetry.build("PAYLOAD_POSITION", noisy=link.kind != "log"), payload=True)
 
     def _telemetry(self, link: Link, now: float) -> None:
         noisy = link.kind != "log"
@@ -522,7 +417,7 @@ class SitlServer:
                 nan = name == "ATTITUDE" and link.nan_pending
                 if nan:
                     link.nan_pending = False
-                self.send(link, self.build(name, noisy=noisy, nan=nan))
+                self.send(link, self.telemetry.build(name, noisy=noisy, nan=nan))
         if self.cfg.vehicle == "slung":
             self._payload_messages(link, now)
 
@@ -745,7 +640,7 @@ class SitlServer:
         name = NAME_OF_ID.get(int(msg_id)) if math.isfinite(msg_id) else None
         if name is None:
             return mav.MAV_RESULT_FAILED
-        self.send(link, self.build(name, noisy=True))
+        self.send(link, self.telemetry.build(name, noisy=True))
         return mav.MAV_RESULT_ACCEPTED
 
     def _autopilot_version(self):
@@ -778,7 +673,6 @@ class SitlServer:
 
     def step(self) -> None:
         """One physics step plus the telemetry due at its end."""
-        self._msg_cache.clear()
         if self._pending:
             self._apply_pending()
         if self.faults.link_closed_until is not None and self.now >= self.faults.link_closed_until:
@@ -791,7 +685,7 @@ class SitlServer:
         plant.step(target.accel)
         self.now = plant.t
         self.stats["steps"] += 1
-        self._msg_cache.clear()
+        self.telemetry.begin(self.now, self.boot_t, target, self.stats["bad_packets"])
         for text in events:
             self.statustext_all(text)
         silent = self.faults.silent(self.now)

@@ -23,7 +23,6 @@ Pure logic: no sockets; times are simulated seconds.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -42,7 +41,6 @@ __all__ = [
     "make_vehicle",
 ]
 
-R = mav  # result codes live in the dialect: mav.MAV_RESULT_*
 
 #: ArduCopter mode numbers (``custom_mode``), the ones this stub flies.
 COPTER_MODES = {
