@@ -86,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                     help="set a parameter at start (repeatable)")
     ap.add_argument("--duration", type=_positive, metavar="S", help="stop after S simulated seconds")
-    ap.add_argument("--log", metavar="FILE", help="ground-truth log: FILE.csv (true state) or FILE.tlog (MAVLink)")
+    ap.add_argument("--log", metavar="FILE", action="append", default=[],
+                    help="ground-truth log: FILE.csv (true state) and/or FILE.tlog (MAVLink); repeatable")
     ap.add_argument("--log-rate-hz", type=_positive, default=50.0, help="log rate [Hz] (default 50)")
     ap.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
     ap.add_argument("--seed", type=int, help="seed for noise, loss and jitter")
@@ -106,7 +107,7 @@ def config_from_args(args):
         tcp=None if args.no_tcp else args.tcp, udpout=udpout, udpin=args.udpin,
         autopilot=args.autopilot, vehicle=args.vehicle, model=model,
         speedup=None if args.afap else args.speedup, rate_hz=args.rate_hz, home=args.home,
-        swing=tuple(args.swing), params=list(args.param), duration=args.duration, log=args.log,
+        swing=tuple(args.swing), params=list(args.param), duration=args.duration, logs=list(args.log),
         log_rate_hz=min(args.log_rate_hz, args.rate_hz), sysid=args.sysid, seed=args.seed,
     )
 
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         ready = server.open()
     except (OSError, ValueError) as exc:
         print(f"pendulum-sitl: cannot start: {exc}", file=sys.stderr)
-        server.close()
+        server.close(discard_logs=True)
         return 2
     signal.signal(signal.SIGTERM, server.request_stop)
     signal.signal(signal.SIGINT, server.request_stop)

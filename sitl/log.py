@@ -37,6 +37,16 @@ class _AtomicFile:
         self._f = None
         os.replace(self.tmp, self.path)
 
+    def discard(self) -> None:
+        """Close and delete the partial file (the stub did not really run)."""
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+        try:
+            os.unlink(self.tmp)
+        except FileNotFoundError:
+            pass
+
 
 class CsvLog(_AtomicFile):
     """One row per logged physics step: ``CSV_COLUMNS``."""

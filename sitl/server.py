@@ -90,7 +90,7 @@ class SitlConfig:
     swing: tuple[float, float] = (0.0, 0.0)
     params: list = dataclasses.field(default_factory=list)   # [(name, value)]
     duration: float | None = None
-    log: str | None = None
+    logs: list = dataclasses.field(default_factory=list)   # FILE.csv and/or FILE.tlog
     log_rate_hz: float = 50.0
     sysid: int = 1
     seed: int | None = None
@@ -254,15 +254,21 @@ class SitlServer:
                 opener(addr)
             except OSError as exc:
                 raise OSError(f"--{kind} {addr[0]}:{addr[1]}: {exc.strerror or exc}") from None
-        if c.log is not None:
+        for path in c.logs:
             try:
-                log = open_log(c.log, clock=lambda: self.unix0 + self.now)
+                log = open_log(path, clock=lambda: self.unix0 + self.now)
             except OSError as exc:
-                raise OSError(f"--log {c.log}: {exc.strerror or exc}") from None
+                raise OSError(f"--log {path}: {exc.strerror or exc}") from None
             if isinstance(log, CsvLog):
+                if self.csv is not None:
+                    log.discard()
+                    raise ValueError(f"--log {path}: only one CSV log")
                 self.csv = log
             else:
-                self.log_link = Link(self, "log", label=c.log)
+                if self.log_link is not None:
+                    log.discard()
+                    raise ValueError(f"--log {path}: only one .tlog")
+                self.log_link = Link(self, "log", label=path)
                 self.log_link.file = log
                 self._set_log_rates(self.log_link)
         self._opened = True
@@ -723,7 +729,8 @@ class SitlServer:
                 self._service_io(0.0)
             self.step()
 
-    def close(self) -> None:
+    def close(self, discard_logs: bool = False) -> None:
+        """Close every socket; logs are renamed into place (or deleted if ``discard_logs``)."""
         for link in list(self.links):
             if link.kind == "tcp" and link.txbuf:
                 try:
@@ -734,10 +741,11 @@ class SitlServer:
         if self.listen_sock is not None:
             self.listen_sock.close()
             self.listen_sock = None
-        if self.log_link is not None:
-            self.log_link.file.close()
-        if self.csv is not None:
-            self.csv.close()
+        for log in ([self.log_link.file] if self.log_link is not None else []) + ([self.csv] if self.csv else []):
+            if discard_logs:
+                log.discard()
+            else:
+                log.close()
         self.sel.close()
 
 

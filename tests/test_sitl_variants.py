@@ -79,22 +79,18 @@ def test_slung_payload_is_a_second_system(sitl):
 
 
 def test_csv_and_tlog_ground_truth(tmp_path):
-    base = [sys.executable, "-m", "sitl", "--no-udpout", "--tcp", "127.0.0.1:0", "--afap", "--duration", "3",
-            "--swing", "0.05", "0"]
-    p = subprocess.run(base + ["--log", str(tmp_path / "truth.csv")], cwd=REPO, capture_output=True,
-                       text=True, timeout=30)
+    cmd = [sys.executable, "-m", "sitl", "--no-udpout", "--tcp", "127.0.0.1:0", "--afap", "--duration", "3",
+           "--swing", "0.05", "0", "--log", str(tmp_path / "truth.csv"), "--log", str(tmp_path / "run.tlog")]
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=30)
     assert p.returncode == 0, p.stderr
     rows = list(csv.DictReader(open(tmp_path / "truth.csv")))
     assert len(rows) == 150 and float(rows[-1]["t"]) == pytest.approx(3.0)      # 50 Hz default
     assert float(rows[0]["phi_x"]) == pytest.approx(0.05, abs=1e-3) and rows[0]["mode"] == "STABILIZE"
-    assert not (tmp_path / "truth.csv.part").exists()
-    p = subprocess.run(base + ["--log", str(tmp_path / "run.tlog")], cwd=REPO, capture_output=True,
-                       text=True, timeout=30)
-    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["run.tlog", "truth.csv"]   # no .part left
     dump = subprocess.run([sys.executable, str(REPO / ".venv/bin/mavlogdump.py"), "--types", "ATTITUDE,HEARTBEAT",
                            str(tmp_path / "run.tlog")], capture_output=True, text=True, timeout=60)
     lines = dump.stdout.splitlines()
     assert sum("ATTITUDE" in ln for ln in lines) >= 140 and sum("HEARTBEAT" in ln for ln in lines) >= 3
     m = mavutil.mavlink_connection(str(tmp_path / "run.tlog"))
     first = m.recv_match(type="ATTITUDE")
-    assert first.pitch == pytest.approx(0.05, abs=1e-3)
+    assert first.time_boot_ms <= 20 and first.pitch == pytest.approx(0.05, abs=1e-3)
