@@ -250,7 +250,7 @@ class SwingEstimator:
             Rows x and y, columns ``[pos - hover, phi, vel, phi_dot]``.
         """
         x = self._x
-        if t is not None and self._t is not None and t > self._t:
+        if t is not None and self._t is not None and t - self._t >= 5e-4:
             F, G, _ = self._discrete(t - self._t)
             x = F @ x + G @ self._u
         out = x.reshape(2, NX)[:, :4].copy()
@@ -322,12 +322,14 @@ class SwingEstimator:
 
     # -- internals ----------------------------------------------------------------
     def _discrete(self, dt: float):
-        key = int(round(dt * 1e5))  # 10 us bins: telemetry clocks are ms
+        # 1 ms bins: telemetry clocks are ms, and a prediction horizon off by < 0.5 ms moves the swing by
+        # ~1e-4 rad at most; the matrix exponentials are then computed once per interval length, not per step.
+        key = int(round(dt * 1e3))
         hit = self._cache.get(key)
         if hit is None:
-            hit = discretize(self._A, self._B, self._Qc, max(key, 1) * 1e-5)
+            hit = discretize(self._A, self._B, self._Qc, max(key, 1) * 1e-3)
             self._cache[key] = hit
-            if len(self._cache) > 512:
+            if len(self._cache) > 2048:
                 self._cache.popitem(last=False)
         return hit
 

@@ -11,14 +11,15 @@ and writes a ``.tlog`` of everything received and sent.
 Timing: the control step runs when the primary telemetry message arrives
 (ATTITUDE with the attitude source, LOCAL_POSITION_NED with the payload
 source), so the setpoint follows the sample it was computed from without
-waiting for a timer; if that message is late, a timer at the control rate
-runs the step on the prediction alone.  Steps are never closer than half a
-period.
+waiting for a timer; if that message is more than half a period late, a
+timer runs the step on the prediction alone.  Steps are never closer than
+0.3 periods.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import os
 import select
@@ -333,6 +334,7 @@ class Runtime:
         self._arrival = {"angle": -math.inf, "position": -math.inf}
         self._vehicle_global: GlobalPosition | None = None
         self._last_step = -math.inf
+        self._last_trigger = -math.inf
         self._next_heartbeat = 0.0
         self._next_status = 0.0
         self._resets_seen = 0
@@ -424,13 +426,17 @@ class Runtime:
     def run(self) -> int:
         """Run until ``duration`` or :meth:`stop`; returns the exit code."""
         t_end = math.inf if self.cfg.duration is None else time.monotonic() + self.cfg.duration
+        # Everything imported and built so far lives for the whole run: keep it out of the collector's
+        # generations so a collection in the loop stays short.
+        gc.collect()
+        gc.freeze()
         try:
             while not self._stop:
                 now = time.monotonic()
                 if now >= t_end:
                     break
                 self.tick(now)
-                self._wait(min(self._last_step + self.period, t_end, self._next_heartbeat) - time.monotonic())
+                self._wait(min(self._last_step + 1.5 * self.period, t_end, self._next_heartbeat) - time.monotonic())
         finally:
             self.shutdown()
         return 0
@@ -460,8 +466,12 @@ class Runtime:
             self._reboot_until = now + 0.2
             self.event(now, "telemetry clock jumped back: autopilot rebooted, estimator reset")
         now = time.monotonic()
-        due = now >= self._last_step + self.period
-        if (trigger and now >= self._last_step + 0.5 * self.period) or due:
+        if trigger:
+            self._last_trigger = now
+        # Telemetry paces the loop; the timer only fills in when the primary message is late.
+        paced = now - self._last_trigger < 2.0 * self.period
+        due = now >= self._last_step + (1.5 if paced else 1.0) * self.period
+        if (trigger and now >= self._last_step + 0.3 * self.period) or due:
             if due and not trigger:
                 self.stats["timer_steps"] += 1
             self.step(now)
