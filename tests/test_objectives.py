@@ -10,6 +10,11 @@ from companion.tuning import abc_minimize
 from companion.tuning.objectives import (SEARCH_SPACES, ObjectiveError, SearchSpace, batch_delay_margin,
                                          closed_loop_report, load_objective)
 from companion.paths import TUNING_DIR
+from companion.tuning.blas import limit_blas_threads
+
+# The tuner's 4x4 algebra runs 3x faster single-threaded on a busy machine (companion/tuning/blas.py);
+# this only lowers the thread count of this test process's OpenBLAS.
+limit_blas_threads(1)
 
 TABLE_IV_Q = [7.4158, 20.2363, 0.0, 0.0]
 
