@@ -106,6 +106,36 @@ def test_bad_arguments_exit_2_and_write_nothing(tmp_path, args, msg):
     assert not out.exists()
 
 
+def test_progress_line_only_on_a_terminal(tmp_path):
+    # stderr on a pseudo-terminal: the progress line appears; with --json it does not.
+    import pty
+
+    for extra, expect in (([], True), (["--json"], False)):
+        master, slave = pty.openpty()
+        try:
+            p = subprocess.run([sys.executable, "-m", "companion", "tune", "--budget", "60", "--out",
+                                str(tmp_path / "p.yaml"), *extra], stdout=subprocess.PIPE, stderr=slave,
+                               text=True, timeout=120, env=dict(os.environ, MPLBACKEND="Agg"))
+            os.close(slave)
+            slave = None
+            chunks = []
+            while True:
+                try:
+                    data = os.read(master, 4096)
+                except OSError:  # EIO: the child side is closed
+                    break
+                if not data:
+                    break
+                chunks.append(data)
+        finally:
+            if slave is not None:
+                os.close(slave)
+            os.close(master)
+        err = b"".join(chunks).decode()
+        assert p.returncode == 0
+        assert ("cycle" in err and "eval/s" in err) == expect, err
+
+
 def test_existing_file_survives_a_failed_run(tmp_path):
     out = tmp_path / "keep.yaml"
     out.write_text("precious")

@@ -63,6 +63,8 @@ def test_maxfev_caps_exactly():
     counter = Counter(sphere)
     r = pso_minimize(counter, [(-5, 5)] * 2, seed=0, maxiter=1000, maxfev=95)
     assert r.nfev == counter.rows == 95 and "budget" in r.message
+    # The final population and its costs still agree, also for the particles cut off.
+    np.testing.assert_allclose(r.population_fun, [sphere(x) for x in r.population])
 
 
 def test_batch_equals_one_by_one():

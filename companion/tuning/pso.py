@@ -101,12 +101,14 @@ def pso_minimize(
             r1, r2 = rng.random((n_particles, d)), rng.random((n_particles, d))
             V = constriction * (V + c1 * r1 * (P - X) + c2 * r2 * (g - X))
             V = np.clip(V, -width, width)
+            X_prev = X
             X = X + V
             outside = (X < lo) | (X > hi)
             X = np.clip(X, lo, hi)
             V[outside] = 0.0
             f_new = ev(X)
             m = len(f_new)
+            X[m:] = X_prev[m:]  # particles the budget did not reach stay where they were evaluated
             f = np.concatenate([f_new, f[m:]])
             better = np.zeros(n_particles, dtype=bool)
             better[:m] = f_new < fp[:m]
