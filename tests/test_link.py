@@ -183,3 +183,16 @@ def test_tlog_is_readable_by_mavlogdump(tmp_path):
     assert "ATTITUDE {time_boot_ms : 1234" in out
     assert "STATUSTEXT" in out and "PND: hello" in out
     assert out.count("HEARTBEAT") >= 2  # ours (sent) and the autopilot's (received)
+
+
+def test_run_without_an_autopilot_exits_3_with_a_clear_message(tmp_path):
+    """The real command as a process: nothing answers on the port it is pointed at."""
+    peer, port = _peer()  # bound, silent: no heartbeat ever comes
+    try:
+        r = subprocess.run([sys.executable, "-m", "companion", "run", "--connect", f"udpout:127.0.0.1:{port}",
+                            "--heartbeat-timeout", "1", "--params-file", str(tmp_path / "p.json")],
+                           capture_output=True, text=True, timeout=30, env={**os.environ, "MAVLINK20": "1"})
+    finally:
+        peer.close()
+    assert r.returncode == 3
+    assert f"no autopilot heartbeat from any autopilot on 'udpout:127.0.0.1:{port}' within 1 s" in r.stderr

@@ -57,18 +57,37 @@ def _linear_prediction(K, phi0=0.05, model=None):
     return settling_time(tr.t, tr.x[:, 0, 1], BAND)
 
 
-def test_table_iv_settles_within_linear_prediction_plus_half_second(sitl, companion):
+def test_table_iv_settles_within_linear_prediction_plus_half_second_and_a_tuned_set_faster(sitl, companion):
     stub = sitl()
     c = _client(stub)
     comp = companion(stub.tcp_url, "--gains", "paper_table_iv", "--duration", "20")
     comp.wait_line("autopilot system 1")
-    att, _ = _kick_and_record(c, comp, duration=4.5)
+    # It read GUID_OPTIONS (the stub's is 0) and says in plain words that GUIDED will fight the damper.
+    assert "bit(s) 4, 5 clear" in comp.wait_line("GUID_OPTIONS = 0")
+    att, _ = _kick_and_record(c, comp, duration=4.0)
     settle, peak = _settle_after_kick(att)
     predicted = _linear_prediction(load_gainset(GAINS_DIR / "paper_table_iv.yaml").K[0])
     print(f"Table IV from 0.05 rad: settled into {BAND} rad in {settle:.2f} s over MAVLink "
           f"(linear model {predicted:.2f} s; peak {peak:.4f} rad)")
     assert peak == pytest.approx(0.05, abs=0.005)
     assert settle <= predicted + 0.5
+    rate = float(comp.wait_line(r"ATTITUDE at [\d.]+ Hz \(asked 50\)").split(" at ")[1].split()[0])
+    assert 45.0 <= rate <= 55.0  # the rate check saw the requested stream arrive
+    comp.stop()
+
+    # The tuned set the linear model calls fastest (the tuner writes params/gains/tuned_*.yaml).
+    tuned = sorted((_linear_prediction(load_gainset(p).K[0]), p) for p in GAINS_DIR.glob("tuned_*.yaml"))
+    if not tuned or tuned[0][0] >= predicted:
+        pytest.skip("no tuned gain set in params/gains that the linear model predicts faster than Table IV")
+    tuned = [tuned[0][1]]
+    comp2 = companion(stub.tcp_url, "--gains", tuned[0], "--duration", "20")
+    comp2.wait_line("PND: engaged", 10)  # the vehicle is still armed in GUIDED
+    sim_param(c, "SIM_SWING_X", 0.05)
+    att2, _ = swing_series(c, 4.0)
+    settle2, _ = _settle_after_kick(att2)
+    print(f"tuned {tuned[0].stem}: settled in {settle2:.2f} s (linear model "
+          f"{_linear_prediction(load_gainset(tuned[0]).K[0]):.2f} s) vs Table IV {settle:.2f} s")
+    assert settle2 < settle
 
 
 def test_disturbance_offset_matches_analysis_with_both_axes_swinging(sitl, companion):
