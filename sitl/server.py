@@ -69,6 +69,7 @@ FTP_NAK = 129
 FTP_ERR_FILE_NOT_FOUND = 10
 REBOOT_SILENCE = 1.0          # s without any message while "rebooting"
 TCP_BACKLOG_LIMIT = 1 << 20   # bytes queued for a client that does not read: drop it
+MAX_TCP_CLIENTS = 32
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
@@ -441,6 +442,11 @@ class SitlServer:
             conn, peer = self.listen_sock.accept()
         except (BlockingIOError, InterruptedError):
             return
+        if sum(link.kind == "tcp" for link in self.links) >= MAX_TCP_CLIENTS:
+            print(f"pendulum-sitl: refusing TCP client {peer[0]}:{peer[1]}: {MAX_TCP_CLIENTS} already connected",
+                  file=sys.stderr)
+            conn.close()
+            return
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         link = Link(self, "tcp", sock=conn, peer=peer)
@@ -563,6 +569,14 @@ class SitlServer:
             self.send(link, mav.MAVLink_statustext_message(mav.MAV_SEVERITY_WARNING, text[:50].encode("ascii", "replace")))
 
     def _command(self, link, msg, command: int, p: list) -> None:
+        try:
+            result, text = self._run_command(link, command, p)
+        except (ValueError, OverflowError):   # NaN or absurd where an integer is needed
+            result, text = mav.MAV_RESULT_DENIED, f"Command {command}: invalid parameter"
+        self._ack(link, msg, command, result)
+        self._text(link, text)
+
+    def _run_command(self, link, command: int, p: list) -> tuple[int, str | None]:
         v, now = self.vehicle, self.now
         result, text = mav.MAV_RESULT_UNSUPPORTED, None
         if command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -588,8 +602,7 @@ class SitlServer:
                 else:
                     result = mav.MAV_RESULT_ACCEPTED
                     self._pending.append(("SIM_REBOOT", 1))
-        self._ack(link, msg, command, result)
-        self._text(link, text)
+        return result, text
 
     def _set_mode(self, base_mode: int, custom, sub=0.0) -> tuple[int, str | None]:
         if not base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -661,7 +674,7 @@ class SitlServer:
             names = list(STREAM_GROUPS.get(sid, ()))
         rate = msg.req_message_rate
         for n in names:
-            link.set_interval(n, 1.0 / rate if msg.start_stop and rate > 0 else None, self.now)
+            link.set_interval(n, max(1.0 / rate, self.plant.dt) if msg.start_stop and rate > 0 else None, self.now)
 
     # -- lifecycle ------------------------------------------------------------------
     def reboot(self) -> None:

@@ -299,3 +299,13 @@ def test_open_loop_swing_decays_as_model_predicts(sitl):
     assert np.max(np.abs(pitch - predicted)) < 2e-3        # 4 % of the initial swing, from telemetry alone
     early, late = np.abs(pitch[t < 3]).max(), np.abs(pitch[t > t[-1] - 3]).max()
     assert late < 0.5 * early                              # and it does decay (Figure 4)
+
+
+def test_absurd_command_parameters_are_denied(sitl):
+    stub = sitl("--speedup", "2")
+    c = connect(stub)
+    assert recv(c, "HEARTBEAT") is not None
+    assert command(c, M.MAV_CMD_DO_SET_MODE, float("nan"), GUIDED).result == M.MAV_RESULT_DENIED
+    assert command(c, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -7).result == M.MAV_RESULT_DENIED
+    setpoint(c, float("inf"))                                           # ignored outside GUIDED, and harmless
+    assert recv(c, "HEARTBEAT", cond=lambda m: m.custom_mode == STABILIZE) is not None

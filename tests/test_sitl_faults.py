@@ -84,11 +84,13 @@ def test_link_close_and_reopen(sitl):
     c = connect(stub)
     assert recv(c, "HEARTBEAT") is not None
     raw = socket.create_connection(stub.tcp, timeout=2.0)
-    assert set_param(c, "SIM_LINK_CLOSE", 1.5) is not None
+    echo = set_param(c, "SIM_LINK_CLOSE", 1.5)
+    assert echo is not None and echo.param_value == 1.5
     t0 = time.monotonic()
     raw.settimeout(2.0)
     while raw.recv(4096):                                              # until the stub closes it
         assert time.monotonic() - t0 < 2.0
+    t_eof = time.monotonic() - t0
     refused = 0
     reopened = None
     while time.monotonic() - t0 < 5.0:
@@ -100,7 +102,7 @@ def test_link_close_and_reopen(sitl):
             continue
         reopened = time.monotonic() - t0
         break
-    assert refused > 0 and reopened is not None and 1.0 < reopened < 3.0
+    assert refused > 0 and reopened is not None and 1.0 < reopened < 3.0, (t_eof, refused, reopened, stub.stop())
     c2 = connect(stub)
     assert recv(c2, "HEARTBEAT", 3.0) is not None
     s.close()
