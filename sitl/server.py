@@ -70,6 +70,7 @@ FTP_ERR_FILE_NOT_FOUND = 10
 REBOOT_SILENCE = 1.0          # s without any message while "rebooting"
 TCP_BACKLOG_LIMIT = 1 << 20   # bytes queued for a client that does not read: drop it
 MAX_TCP_CLIENTS = 32
+REOPEN_RETRY = 0.5            # s between attempts to reopen endpoints after SIM_LINK_CLOSE
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
@@ -329,12 +330,19 @@ class SitlServer:
     def _reopen_links(self) -> None:
         self.faults.link_closed_until = None
         c = self.cfg
-        if c.tcp is not None:
-            self._open_tcp(self.addresses["tcp"])
-        for dest in c.udpout:
-            self._open_udpout(dest)
-        if c.udpin is not None:
-            self._open_udpin(self.addresses["udpin"])
+        try:
+            if c.tcp is not None:
+                self._open_tcp(self.addresses["tcp"])
+            for dest in c.udpout:
+                self._open_udpout(dest)
+            if c.udpin is not None:
+                self._open_udpin(self.addresses["udpin"])
+        except OSError as exc:
+            # The port was taken meanwhile (e.g. a client's TCP self-connect): stay closed, retry.
+            print(f"pendulum-sitl: reopening endpoints failed ({exc.strerror or exc}); retrying in "
+                  f"{REOPEN_RETRY} s", file=sys.stderr)
+            self._close_links(self.now + REOPEN_RETRY)
+            return
         self.params.set_quiet("SIM_LINK_CLOSE", 0)
 
     def _drop_link(self, link: Link) -> None:

@@ -100,6 +100,10 @@ def test_link_close_and_reopen(sitl):
             refused += 1
             time.sleep(0.05)
             continue
+        if s.getsockname() == s.getpeername():   # TCP self-connect to the freed port: not the stub
+            s.close()
+            refused += 1
+            continue
         reopened = time.monotonic() - t0
         break
     assert refused > 0 and reopened is not None and 1.0 < reopened < 3.0, (t_eof, refused, reopened, stub.stop())
