@@ -100,6 +100,18 @@ def _download(port, tmp_path, name):
     return read_param_file(out, model=load_model(MODEL_DIR / "slung_1kg_3m.yaml")).params
 
 
+def _fetch(port):
+    """All PND_* values through the same client the CLI uses, from this process (saves a CLI start)."""
+    from companion.mavlink.paramclient import ParamClient
+
+    client = ParamClient(f"udpout:127.0.0.1:{port}")
+    try:
+        client.connect(10)
+        return client.fetch_all()
+    finally:
+        client.close()
+
+
 def _start(sitl_stub, companion, port, params_file, *extra):
     comp = companion(sitl_stub.tcp_url, "--gcs", f"udpin:127.0.0.1:{port}", "--duration", "60", *extra,
                      params_file=params_file)
@@ -152,7 +164,7 @@ def test_parameter_protocol_upload_all_or_nothing_and_persistence(sitl, companio
                                  {"model": "model/ur_paper.yaml"}))
     rc, text = _cli("upload", wrong, "--connect", f"udpout:127.0.0.1:{port}")
     assert rc == 1 and "REFUSED" in text and "every value sent before it was put back" in text, text
-    now = _download(port, tmp_path, "after_refusal.parm")
+    now = _fetch(port)
     np.testing.assert_allclose([now[n] for n in GAIN_NAMES], load_gainset(SLUNG).K.reshape(8), rtol=1e-6)
     assert now["PND_ENABLE"] == 1.0
     # a good upload (YAML), every echo checked; download round trip through .params
@@ -169,8 +181,8 @@ def test_parameter_protocol_upload_all_or_nothing_and_persistence(sitl, companio
     # persistence: a restart (no --gains) comes back with what was accepted
     comp.stop()
     _start(stub, companion, port, pfile)
-    back = _download(port, tmp_path, "after_restart.parm")
-    assert back == got
+    back = _fetch(port)
+    assert {n: float(np.float32(v)) for n, v in back.items()} == {n: float(np.float32(v)) for n, v in got.items()}
 
 
 @pytest.mark.skipif(not MAVPROXY.exists(), reason="MAVProxy not installed")
@@ -181,7 +193,8 @@ def test_mavproxy_param_load_against_the_companion(sitl, companion, tmp_path):
     parm = tmp_path / "limits.parm"
     parm.write_text("# written for MAVProxy\nPND_ACC_MAX,1.5\nPND_ANG_MAX 0.4\n")
     proc = subprocess.Popen([sys.executable, str(MAVPROXY), "--master", f"udpout:127.0.0.1:{port}", "--nodtr",
-                             "--target-system", "1", "--target-component", "191"],
+                             "--target-system", "1", "--target-component", "191",
+                             "--default-modules", "param,cmdlong", "--cmd", "set param_ftp 0"],
                             cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, bufsize=1)
     q: queue.Queue = queue.Queue()
@@ -218,5 +231,5 @@ def test_mavproxy_param_load_against_the_companion(sitl, companion, tmp_path):
         if proc.poll() is None:
             proc.kill()
         proc.wait(10)
-    got = _download(port, tmp_path, "after_mavproxy.parm")
+    got = _fetch(port)
     assert got["PND_ACC_MAX"] == 1.5 and got["PND_ANG_MAX"] == pytest.approx(0.4)

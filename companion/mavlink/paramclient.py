@@ -76,15 +76,23 @@ class ParamClient:
         return m
 
     def connect(self, timeout: float = 10.0) -> int:
-        """Wait for the target component's heartbeat (sending ours: a udpout peer needs one first)."""
+        """Find the target component: its heartbeat, or its answer to a read of PND_ENABLE.
+
+        We send a heartbeat first (a ``udpout`` peer of a ``udpin`` listener needs a packet to learn
+        where to answer) and a broadcast read, so a live component answers without waiting for its
+        1 Hz heartbeat.
+        """
         deadline = time.monotonic() + timeout
         next_hb = 0.0
         while time.monotonic() < deadline:
             if time.monotonic() >= next_hb:
                 self._heartbeat()
+                self.mav.mav.param_request_read_send(self.target_system or 0, self.target_component,
+                                                     b"PND_ENABLE", -1)
                 next_hb = time.monotonic() + 0.5
-            m = self._recv(0.1)
-            if (m is not None and m.get_type() == "HEARTBEAT" and m.get_srcComponent() == self.target_component
+            m = self._recv(0.05)
+            if (m is not None and m.get_type() in ("HEARTBEAT", "PARAM_VALUE")
+                    and m.get_srcComponent() == self.target_component
                     and (self.target_system is None or m.get_srcSystem() == self.target_system)):
                 self.target_system = m.get_srcSystem()
                 return self.target_system
