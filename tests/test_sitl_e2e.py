@@ -282,21 +282,28 @@ def test_open_loop_swing_decays_as_model_predicts(sitl):
     from companion.model import load_model
     from companion.simulate import simulate
 
-    stub = sitl("--speedup", "10", "--swing", "0.05", "0", "--duration", "22")
+    stub = sitl("--speedup", "10", "--swing", "0.05", "0")
     c = connect(stub)
     assert recv(c, "HEARTBEAT") is not None
     interval(c, M.MAVLINK_MSG_ID_ATTITUDE, 50)
-    att = collect(c, "ATTITUDE", 2.4)
+    att = []
+    deadline = time.monotonic() + 8.0
+    while time.monotonic() < deadline and (not att or att[-1].time_boot_ms < 21000):   # 21 simulated s
+        m = recv(c, "ATTITUDE", 1.0)
+        if m is not None:
+            att.append(m)
     t = np.array([m.time_boot_ms for m in att]) / 1000.0
     pitch = np.array([m.pitch for m in att])
     keep = t > 0.5
     t, pitch = t[keep], pitch[keep]
-    assert t[-1] > 15.0
+    assert t[-1] > 20.0
     x0 = np.zeros(8)
     x0[1] = 0.05
     traj = simulate(load_model(), x0[None], duration=float(t[-1]) + 0.1, dt=0.0025)
     predicted = np.interp(t, traj.t, traj.x[:, 0, 1])
-    assert np.max(np.abs(pitch - predicted)) < 2e-3        # 4 % of the initial swing, from telemetry alone
+    # From telemetry alone: the same trajectory (same RK4, same step); what differs is
+    # time_boot_ms being whole milliseconds (<= 0.5 ms off the 2.5 ms grid: |phi_dot| 0.5 ms ~ 7e-5 rad).
+    assert np.max(np.abs(pitch - predicted)) < 2e-4
     early, late = np.abs(pitch[t < 3]).max(), np.abs(pitch[t > t[-1] - 3]).max()
     assert late < 0.5 * early                              # and it does decay (Figure 4)
 
