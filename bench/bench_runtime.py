@@ -102,7 +102,7 @@ def measure(rate: float, seconds: float, warmup: float = 3.0) -> dict:
         proc = subprocess.Popen([sys.executable, *pre, "-m", "companion", "run", "--connect", f"udpout:127.0.0.1:{port}",
                                  "--rate", str(rate), "--params-file", os.path.join(tmp, "p.json"),
                                  "--duration", str(warmup + seconds + 10)],
-                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                cwd=REPO, stdout=subprocess.DEVNULL, stderr=open(os.path.join(tmp, "err"), "w"),
                                 env={**os.environ, "MAVLINK20": "1"})
         try:
             # Wait for the companion's first heartbeat so the peer knows where to send.
@@ -150,10 +150,13 @@ def measure(rate: float, seconds: float, warmup: float = 3.0) -> dict:
                     proc.kill()
                     proc.wait(5)
             peer.mav.close()
+        inside = next((ln.split("companion: ", 1)[1].strip() for ln in Path(tmp, "err").read_text().splitlines()
+                       if "telemetry-to-setpoint inside" in ln), "not reported")
     lat = np.array(latencies) * 1e3
     sent_n = int(round(seconds * rate))
     return {"rate": rate, "n": lat.size, "sent": sent_n, "p50": float(np.percentile(lat, 50)),
-            "p99": float(np.percentile(lat, 99)), "max": float(lat.max()), "cpu_pct": 100.0 * cpu, "lat": lat}
+            "p99": float(np.percentile(lat, 99)), "max": float(lat.max()), "cpu_pct": 100.0 * cpu, "lat": lat,
+            "inside": inside}
 
 
 def main(argv=None) -> int:
@@ -167,6 +170,7 @@ def main(argv=None) -> int:
     for r in results:
         print(f"  {r['rate']:5.0f} Hz: latency p50 {r['p50']:.2f} ms  p99 {r['p99']:.2f} ms  max {r['max']:.2f} ms  "
               f"({r['n']} of ~{r['sent']} ATTITUDE answered)  CPU {r['cpu_pct']:.1f} % of one core")
+        print(f"         (the companion's own count, parse to send, whole run: {r['inside']})")
     r50 = results[0]
     ok = all(r["p99"] <= 2.0 for r in results) and r50["cpu_pct"] <= 15.0
     print(f"  targets: p99 <= 2 ms, CPU <= 15 % at 50 Hz: {'met' if ok else 'NOT met'}")

@@ -320,6 +320,12 @@ class SwingEstimator:
             self._have["angle"] = True
         return ok
 
+    def warm_up(self, max_interval: float = 0.1) -> None:
+        """Compute the discretisations for every interval up to ``max_interval`` [s] now (1 ms grid),
+        so the first occurrence of an interval in flight costs no matrix exponential."""
+        for key in range(1, int(round(max_interval * 1e3)) + 1):
+            self._discrete(key * 1e-3)
+
     # -- internals ----------------------------------------------------------------
     def _discrete(self, dt: float):
         # 1 ms bins: telemetry clocks are ms, and a prediction horizon off by < 0.5 ms moves the swing by

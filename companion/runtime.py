@@ -25,6 +25,7 @@ import os
 import select
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -287,6 +288,7 @@ class Runtime:
         self.period = 1.0 / self.params["PND_RATE_HZ"]
         est_cfg = EstimatorConfig(q_swing=0.1, sigma_phi=1.5e-3) if self.payload_mode else EstimatorConfig()
         self.estimator = SwingEstimator(model, est_cfg)
+        self.estimator.warm_up(max(0.1, 3.0 / self.params["PND_RATE_HZ"]))
         if cfg.tlog:
             try:
                 self.tlog = TlogWriter(cfg.tlog)
@@ -335,6 +337,9 @@ class Runtime:
         self._vehicle_global: GlobalPosition | None = None
         self._last_step = -math.inf
         self._last_trigger = -math.inf
+        self._trigger_arrival = -math.inf
+        #: Seconds from the parse of the triggering telemetry message to the setpoint's send (last 20000).
+        self.latencies: deque = deque(maxlen=20000)
         self._next_heartbeat = 0.0
         self._next_status = 0.0
         self._resets_seen = 0
@@ -474,7 +479,9 @@ class Runtime:
         if (trigger and now >= self._last_step + 0.3 * self.period) or due:
             if due and not trigger:
                 self.stats["timer_steps"] += 1
-            self.step(now)
+            cmd = self.step(now)
+            if trigger and cmd.send:
+                self.latencies.append(time.monotonic() - self._trigger_arrival)
         if now >= self._next_heartbeat:
             self._next_heartbeat = now + 1.0
             self.link.send_heartbeat()
@@ -504,6 +511,7 @@ class Runtime:
                 rx, ry = phi_rates_from_attitude(s.roll, s.pitch, s.yaw, s.rollspeed, s.pitchspeed, s.yawspeed)
                 if est.update_attitude(s.t_boot, float(phi_x), float(phi_y), float(rx), float(ry)):
                     self._arrival["angle"] = s.t_local
+                self._trigger_arrival = s.t_local
                 return True
             return False
         if isinstance(s, LocalPosition):
@@ -511,6 +519,7 @@ class Runtime:
             if est.update_position(s.t_boot, s.x, s.y, s.vx, s.vy):
                 self._arrival["position"] = s.t_local
             if self.payload_mode:
+                self._trigger_arrival = s.t_local
                 return True
             return False
         if isinstance(s, GlobalPosition):
@@ -663,6 +672,11 @@ class Runtime:
             if self.link is not None:
                 self.say("link: " + " ".join(f"{k}={v}" for k, v in self.link.counts.items())
                          + " " + " ".join(f"{k}={v}" for k, v in self.stats.items()))
+            lat = getattr(self, "latencies", None)
+            if lat:
+                ms = np.sort(np.fromiter(lat, float)) * 1e3
+                self.say(f"telemetry-to-setpoint inside the companion: p50 {ms[len(ms) // 2]:.3f} ms, "
+                         f"p99 {ms[int(0.99 * (len(ms) - 1))]:.3f} ms, max {ms[-1]:.3f} ms over {len(ms)} steps")
             if self.tlog is not None:
                 self.tlog.close()
             if self.link is not None:
