@@ -4,6 +4,8 @@
   LOCAL_POSITION_NED at 50 Hz (simulated) streamed to a TCP client that reads
   everything: simulated seconds per wall second, from the client's arrival
   times and the messages' ``time_boot_ms``.  Target (issue 4): >= 100x.
+* an uncontrolled 0.05 rad swing (Figure 4's case) from telemetry against the
+  model's open loop, plotted with the timing histogram.
 * the same machine's plain ``time.sleep`` wake-up jitter, for scale: on a
   shared, loaded machine it bounds what any user-space pacing can achieve.
 * telemetry period jitter at ``--speedup 1``: ATTITUDE at 50 Hz, the arrival
@@ -131,6 +133,30 @@ def jitter(wall_s: float):
     return np.diff(a[keep]), np.diff(np.array(stamps)[keep])
 
 
+def open_loop_swing(sim_s: float = 25.0):
+    """Telemetry pitch of an uncontrolled 0.05 rad swing at 10x, and the model's open loop."""
+    from companion.model import load_model
+    from companion.simulate import simulate
+
+    proc, client = start_stub("--speedup", "10", "--swing", "0.05", "0", "--duration", str(sim_s))
+    t, pitch = [], []
+    try:
+        client.set_rate(M.MAVLINK_MSG_ID_ATTITUDE, 50)
+        deadline = time.monotonic() + sim_s / 10 + 20
+        while not client.eof and time.monotonic() < deadline:
+            for _, m in client.read(1.0):
+                if m.get_type() == "ATTITUDE":
+                    t.append(m.time_boot_ms / 1000.0)
+                    pitch.append(m.pitch)
+    finally:
+        client.close()
+        stop(proc)
+    x0 = np.zeros(8)
+    x0[1] = 0.05
+    traj = simulate(load_model(), x0[None], duration=sim_s, dt=0.0025)
+    return np.array(t), np.array(pitch), traj.t, traj.x[:, 0, 1]
+
+
 def machine_wakeup_jitter(n: int = 500) -> np.ndarray:
     """Oversleep [ms] of a plain 20 ms sleep in this process: what the machine itself
     allows (other processes share the cores), independent of the stub."""
@@ -167,6 +193,10 @@ def main(argv=None) -> int:
     base = machine_wakeup_jitter(int(min(args.jitter_s, 10.0) / 0.02))
     print(f"machine baseline, plain sleep(20 ms) oversleep: p50 {np.percentile(base, 50):.3f} ms, "
           f"p99 {np.percentile(base, 99):.3f} ms, max {base.max():.3f} ms  (load average {os.getloadavg()[0]:.2f})")
+    t, pitch, tm, phim = open_loop_swing()
+    err = np.abs(pitch - np.interp(t, tm, phim))[t > 0.5].max()
+    print(f"open-loop 0.05 rad swing, telemetry vs companion.simulate: max |error| {err:.2e} rad over {t[-1]:.1f} s; "
+          f"|pitch| in the last 2 s {np.abs(pitch[t > t[-1] - 2]).max():.4f} rad")
     if args.plot:
         import matplotlib
 
@@ -174,12 +204,18 @@ def main(argv=None) -> int:
         import matplotlib.pyplot as plt
 
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        fig, ax = plt.subplots(figsize=(6, 3.5))
+        fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 6))
         ax.hist(gaps * 1e3, bins=80)
         ax.axvline(20.0, color="k", lw=0.8)
         ax.set_xlabel("ATTITUDE arrival interval at the client [ms] (50 Hz requested, 1x)")
         ax.set_ylabel("count")
         ax.set_title(f"pendulum-sitl telemetry timing: p99 |dev| {p99:.2f} ms")
+        ax2.plot(tm, phim, "k-", lw=1.0, label="companion.simulate, open loop")
+        ax2.plot(t, pitch, ".", ms=2, label="stub telemetry (ATTITUDE pitch)")
+        ax2.set_xlabel("t [s] (simulated)")
+        ax2.set_ylabel("phi_x [rad]")
+        ax2.set_title("uncontrolled swing from 0.05 rad (Figure 4 case)")
+        ax2.legend(loc="upper right")
         fig.tight_layout()
         fig.savefig(args.plot, dpi=120)
         print(f"plot                           {args.plot}")

@@ -185,7 +185,8 @@ class SitlServer:
         self.links: list[Link] = []
         self.log_link: Link | None = None
         self.csv: CsvLog | None = None
-        self.sel = selectors.DefaultSelector()
+        # select(2) takes microsecond timeouts; epoll and poll round up to whole ms (0.5 ms jitter).
+        self.sel = selectors.SelectSelector()
         self.listen_sock = None
         self.udp_socks: list = []
         self.addresses: dict = {}
