@@ -207,6 +207,7 @@ def main(argv=None) -> int:
         fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 6))
         ax.hist(gaps * 1e3, bins=80)
         ax.axvline(20.0, color="k", lw=0.8)
+        ax.set_yscale("log")
         ax.set_xlabel("ATTITUDE arrival interval at the client [ms] (50 Hz requested, 1x)")
         ax.set_ylabel("count")
         ax.set_title(f"pendulum-sitl telemetry timing: p99 |dev| {p99:.2f} ms")
