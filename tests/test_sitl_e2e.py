@@ -316,3 +316,19 @@ def test_absurd_command_parameters_are_denied(sitl):
     assert command(c, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -7).result == M.MAV_RESULT_DENIED
     setpoint(c, float("inf"))                                           # ignored outside GUIDED, and harmless
     assert recv(c, "HEARTBEAT", cond=lambda m: m.custom_mode == STABILIZE) is not None
+
+
+def test_udpin_endpoint_and_another_system_id(sitl):
+    stub = sitl("--speedup", "2", "--sysid", "7", "--udpin", "127.0.0.1:0", "--no-tcp")
+    assert stub.tcp is None and stub.udpin is not None
+    c = connect(stub, url="udpout:%s:%d" % stub.udpin)
+    c.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)    # the stub answers the last sender
+    hb = recv(c, "HEARTBEAT", sysid=7)
+    assert hb is not None and hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA
+    c.mav.command_long_send(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, GUIDED, 0, 0, 0, 0, 0)    # for system 1: not us
+    assert recv(c, "COMMAND_ACK", 0.7, sysid=None) is None
+    c.mav.command_long_send(7, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, GUIDED, 0, 0, 0, 0, 0)
+    ack = recv(c, "COMMAND_ACK", sysid=7, cond=lambda m: m.command == M.MAV_CMD_DO_SET_MODE)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    c.mav.param_request_read_send(7, 1, b"GUID_TIMEOUT", -1)
+    assert recv(c, "PARAM_VALUE", sysid=7, cond=lambda m: m.param_id == "GUID_TIMEOUT") is not None
