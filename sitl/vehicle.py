@@ -60,8 +60,8 @@ PX4_MODES = {
 _PX4_ARMABLE = {"MANUAL", "ALTCTL", "POSCTL", "AUTO_LOITER", "ACRO", "OFFBOARD", "STABILIZED"}
 _PX4_SELECTABLE = set(PX4_MODES) - {"AUTO_MISSION", "AUTO_TAKEOFF"}
 
-#: type_mask 0x0C3F: position and velocity ignored, accelerations and yaw used... as
-#: the companion sends it (yaw and yaw rate ignored, 1024 | 2048).
+#: type_mask 0x0C3F as the companion sends it: position, velocity, yaw and yaw rate
+#: ignored, acceleration used.
 ACCEL_ONLY_MASK = 3135
 _POS_VEL_BITS = 0x3F
 _ACCEL_XY_BITS = 0xC0
@@ -94,7 +94,7 @@ class Target:
 
     source: str                 # "setpoint" | "hold"
     accel: np.ndarray           # commanded acceleration (2,)
-    hold_pos: np.ndarray        # (2,) when holding
+    hold_pos: np.ndarray | None  # (2,) when holding, None when following setpoints
     type_mask: int
 
 
@@ -124,10 +124,7 @@ class Vehicle:
 
     # -- hooks ------------------------------------------------------------------------
     def setpoint_timeout(self) -> float:
-        raise NotImplementedError
-
-    def heartbeat_fields(self) -> tuple[int, int, int, int]:
-        """(type, autopilot, base_mode, custom_mode, system_status) without type."""
+        """Seconds after the last setpoint during which it still acts."""
         raise NotImplementedError
 
     # -- queries -----------------------------------------------------------------------
