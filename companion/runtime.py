@@ -272,7 +272,8 @@ class Runtime:
                                   acc_max=p["PND_ACC_MAX"], timeout=p["PND_TIMEOUT"], ang_max=p["PND_ANG_MAX"])
 
     def _on_param_set(self, name: str, value: float) -> None:
-        self.controller.update_settings(self._settings())
+        if self.controller is not None:
+            self.controller.update_settings(self._settings())
         if name == "PND_RATE_HZ":
             self.period = 1.0 / value
         self.say(f"parameter {name} = {value:g}")
@@ -282,7 +283,7 @@ class Runtime:
         cfg = self.cfg
         model, gainset = self._load_model_and_gains()
         self.model = model
-        self.controller = Controller(ControllerSettings(K=np.zeros((2, 4)) + 1.0))  # replaced below
+        self.controller = None  # built once the autopilot (ArduPilot or PX4) is known
         self._setup_params(model, gainset)
         self.payload_mode = self.params["PND_SOURCE"] >= 0.5
         self.period = 1.0 / self.params["PND_RATE_HZ"]
