@@ -332,3 +332,20 @@ def test_udpin_endpoint_and_another_system_id(sitl):
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     c.mav.param_request_read_send(7, 1, b"GUID_TIMEOUT", -1)
     assert recv(c, "PARAM_VALUE", sysid=7, cond=lambda m: m.param_id == "GUID_TIMEOUT") is not None
+
+
+def test_lean_clamp_follows_angle_max_live(sitl):
+    # The slung carrier has no drag, so the suspension point's velocity grows at exactly
+    # the achieved acceleration: the slope shows the clamp g tan(ANGLE_MAX).
+    stub = sitl("--speedup", "4", "--vehicle", "slung")
+    c = connect(stub)
+    assert recv(c, "HEARTBEAT") is not None
+    interval(c, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50)
+    command(c, M.MAV_CMD_DO_SET_MODE, 1, GUIDED)
+    command(c, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    for angle_cdeg in (3000, 2000):
+        assert set_param(c, "ANGLE_MAX", angle_cdeg).param_value == angle_cdeg
+        msgs = [m for m in stream_setpoints(c, 0.5, 20.0) if m.get_type() == "LOCAL_POSITION_NED"][5:]
+        t = np.array([m.time_boot_ms for m in msgs]) / 1000.0
+        slope = np.polyfit(t, [m.vx for m in msgs], 1)[0]
+        assert slope == pytest.approx(9.8 * math.tan(math.radians(angle_cdeg / 100)), rel=0.03)
