@@ -99,7 +99,8 @@ def measure(rate: float, seconds: float, warmup: float = 3.0) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         prof = os.environ.get("BENCH_PROFILE")
         pre = ["-m", "cProfile", "-o", prof] if prof else []
-        proc = subprocess.Popen([sys.executable, *pre, "-m", "companion", "run", "--connect", f"udpout:127.0.0.1:{port}",
+        proc = subprocess.Popen([sys.executable, *pre, "-m", "companion", "run",
+                                 "--connect", f"udpout:127.0.0.1:{port}",
                                  "--rate", str(rate), "--params-file", os.path.join(tmp, "p.json"),
                                  "--duration", str(warmup + seconds + 10)],
                                 cwd=REPO, stdout=subprocess.DEVNULL, stderr=open(os.path.join(tmp, "err"), "w"),

@@ -102,9 +102,10 @@ PND_PARAMS: tuple[PndParam, ...] = (
     PndParam("PND_RATE_HZ", 50.0, 5.0, 200.0, "Hz", "control and setpoint rate"),
     PndParam("PND_TIMEOUT", 0.5, 0.05, 5.0, "s", "telemetry older than this disengages"),
     PndParam("PND_ANG_MAX", 0.5, 0.01, 1.5, "rad", "a swing beyond this disengages"),
-    PndParam("PND_SOURCE", 0.0, 0.0, 1.0, "", "swing source: 0 vehicle attitude, 1 slung payload position"),
+    PndParam("PND_SOURCE", 0.0, 0.0, 1.0, "",
+             "swing source: 0 vehicle attitude, 1 slung payload position (read at start)"),
     PndParam("PND_LINE_LEN", 3.0, 0.1, 100.0, "m", "payload line length (payload source)"),
-    PndParam("PND_PAYLOAD_ID", 2.0, 1.0, 255.0, "", "MAVLink system id of the payload (payload source)"),
+    PndParam("PND_PAYLOAD_ID", 2.0, 1.0, 255.0, "", "MAVLink system id of the payload (payload source, read at start)"),
 )
 PND_BY_NAME = {p.name: p for p in PND_PARAMS}
 
@@ -187,7 +188,8 @@ def check_pnd_params(params: dict, model=None, *, where: str = "parameters", lin
         if not math.isfinite(v):
             problems.append(f"{at(name)}: {name} = {value!r} is not finite")
         elif not spec.minimum <= v <= spec.maximum:
-            problems.append(f"{at(name)}: {name} = {v:g} outside [{spec.minimum:g}, {spec.maximum:g}] {spec.units}".rstrip())
+            limits = f"[{spec.minimum:g}, {spec.maximum:g}] {spec.units}".rstrip()
+            problems.append(f"{at(name)}: {name} = {v:g} outside {limits}")
     if not problems and model is not None and all(n in params for n in GAIN_NAMES):
         from .gains import GainSetError, validate_gains
 

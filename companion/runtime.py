@@ -276,6 +276,7 @@ class Runtime:
             self.controller.update_settings(self._settings())
         if name == "PND_RATE_HZ":
             self.period = 1.0 / value
+            self._streams_dirty = True  # ask the autopilot for the new rate from the loop, not from here
         self.say(f"parameter {name} = {value:g}")
 
     def start(self) -> None:
@@ -495,6 +496,9 @@ class Runtime:
         if now >= self._rate_check_at:
             self._rate_check_at = math.inf
             self._check_rates()
+        if getattr(self, "_streams_dirty", False) and hasattr(self, "requested"):
+            self._streams_dirty = False
+            self._request_streams()
         if now >= self._next_stream_check:
             self._next_stream_check = now + 1.0
             self._rerequest_if_starved(now)

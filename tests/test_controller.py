@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.controller import (Command, Controller, ControllerSettings, VehicleStatus,
+from companion.controller import (Controller, ControllerSettings, VehicleStatus,
                                   clamp_acceleration)
 from companion.estimator import SwingEstimator
 from companion.model import load_model, rk4_step

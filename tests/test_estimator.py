@@ -9,7 +9,7 @@ from scipy.linalg import expm
 
 from companion.conventions import rod_direction_from_phi
 from companion.estimator import EstimatorConfig, SwingEstimator, discretize
-from companion.model import load_model, linearize, rk4_step
+from companion.model import load_model, linearize
 from companion.simulate import simulate
 
 K_TABLE_IV = np.array([8.6115, -15.6418, 6.0683, 0.5931])

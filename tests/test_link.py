@@ -19,8 +19,8 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from companion.mavlink.link import (Attitude, CompanionLink, GlobalPosition, Heartbeat, Incoming, LinkError,  # noqa: E402
-                                    TlogWriter)
+from companion.mavlink.link import (Attitude, CompanionLink, GlobalPosition, Heartbeat, Incoming,  # noqa: E402
+                                    LinkError, TlogWriter)
 
 M = mavutil.mavlink
 

@@ -19,7 +19,6 @@ pilot would:
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import selectors
