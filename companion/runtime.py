@@ -601,6 +601,8 @@ class Runtime:
                 return
             if msg.get_type() == "BAD_DATA":
                 continue
+            if self.tlog is not None:
+                self.tlog.write(msg.get_msgbuf())
             tc = getattr(msg, "target_component", None)
             ours = msg.get_type() in ParamProtocol.HANDLED and self.protocol.targets_us(msg)
             if ours:
