@@ -226,6 +226,16 @@ def test_mavproxy_param_load_against_the_companion(sitl, companion, tmp_path):
         proc.stdin.write(f"param load {parm}\n")
         proc.stdin.flush()
         assert wait("Loaded 2 parameters", 10), "\n".join(seen)
+        # A whole gain set as a ground station loads it: damper off, load the .parm, damper on.
+        proc.stdin.write("param set PND_ENABLE 0\n")
+        proc.stdin.flush()
+        time.sleep(0.5)
+        proc.stdin.write(f"param load {GAINS_DIR / 'slung_1kg_3m.parm'}\n")
+        proc.stdin.flush()
+        assert wait("Loaded 8 parameters", 10), "\n".join(seen)
+        time.sleep(0.5)
+        proc.stdin.write("param set PND_ENABLE 1\n")
+        proc.stdin.flush()
         time.sleep(0.5)
     finally:
         if proc.poll() is None:
@@ -233,3 +243,6 @@ def test_mavproxy_param_load_against_the_companion(sitl, companion, tmp_path):
         proc.wait(10)
     got = _fetch(port)
     assert got["PND_ACC_MAX"] == 1.5 and got["PND_ANG_MAX"] == pytest.approx(0.4)
+    np.testing.assert_array_equal(np.float32([got[n] for n in GAIN_NAMES]),
+                                  np.float32(load_gainset(SLUNG).K.reshape(8)))
+    assert got["PND_ENABLE"] == 1.0
