@@ -190,7 +190,8 @@ class SitlServer:
         self.listen_sock = None
         self.udp_socks: list = []
         self.addresses: dict = {}
-        self.stats = {"steps": 0, "overruns": 0, "bad_packets": 0, "rx_packets": 0, "ignored": 0}
+        self.stats = {"steps": 0, "overruns": 0, "bad_packets": 0, "rx_packets": 0, "ignored": 0, "late_skipped": 0}
+        self._behind = 0.0
         self._stop = False
         self._opened = False
         self.plant.kick(*c.swing)
@@ -429,7 +430,13 @@ class SitlServer:
         noisy = link.kind != "log"
         for name, due in list(link.next_due.items()):
             if now + 1e-9 >= due:
-                link.next_due[name] = _advance(due, link.intervals[name], now)
+                interval = link.intervals[name]
+                link.next_due[name] = _advance(due, interval, now)
+                if noisy and self._behind > interval:
+                    # Catching up after a stall: skip the slot instead of a burst of stale
+                    # messages, as an overloaded autopilot does (the .tlog keeps every one).
+                    self.stats["late_skipped"] += 1
+                    continue
                 nan = name == "ATTITUDE" and link.nan_pending
                 if nan:
                     link.nan_pending = False
@@ -744,9 +751,12 @@ class SitlServer:
                     self._service_io(max(0.0, remaining))
                     if remaining <= 0 or self._stop:
                         break
-                if time.monotonic() - deadline > 0.25:   # far behind (machine busy): re-anchor, no burst
+                late = time.monotonic() - deadline
+                if late > 0.25:   # far behind (machine busy): re-anchor, no burst
                     self.stats["overruns"] += 1
                     wall0, sim0 = time.monotonic(), self.now
+                    late = 0.0
+                self._behind = max(0.0, late) * c.speedup   # simulated seconds behind the clock
             elif self.stats["steps"] % poll_every == 0:
                 self._service_io(0.0)
             self.step()
