@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import control as ct
 import numpy as np
 
 from .model import PendulumModel, linearize
@@ -119,6 +118,8 @@ def lqr(model_or_ab, Q, R) -> LQRDesign:
         Bad weights, an unstabilisable pair, or a Riccati equation without a
         stabilising solution (e.g. an undetectable unstable mode in Q).
     """
+    import control as ct  # here, not at import: python-control costs ~1 s at CLI start-up
+
     A, B = _ab(model_or_ab)
     Q, r = check_weights(Q, R)
     _check_stabilizable(A, B)

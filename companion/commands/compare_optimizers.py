@@ -23,7 +23,6 @@ import sys
 import time
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from ..analysis import jsonable
 from ..design import lqr
@@ -87,6 +86,8 @@ def run_once(algo: str, objective, seed: int, budget: int) -> tuple[np.ndarray, 
         res = minimize(objective, bounds, seed=seed, vectorized=True, maxfev=budget, **settings)
         hist, x = res.history_fun, res.x
     else:
+        from scipy.optimize import differential_evolution  # lazy: keeps CLI start-up light
+
         counted = _Counted(objective, budget)
         d = objective.space.dim
         popsize = max(1, int(round(20 / d)))
