@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from companion.design import lqr
+from companion.paramfiles import read_param_file
 from companion.gains import load_gainset
 from companion.model import load_model
 from companion.tuning.objectives import closed_loop_report
@@ -47,6 +48,14 @@ def test_default_run_writes_a_valid_gain_set_with_provenance(default_run):
     assert prov["settings"] == {"colony_size": 20, "limit": 5, "maxiter": 20}
     assert len(prov["objective"]["sha256"]) == 64
     assert summary["nfev"] >= 420 and summary["nit"] == 20
+
+
+def test_default_run_writes_the_same_gains_as_a_parm_beside_it(default_run):
+    out, summary, _ = default_run
+    parm = out.with_suffix(".parm")
+    assert summary["parm_path"] == str(parm)
+    doc = read_param_file(parm)
+    np.testing.assert_allclose(doc.to_gainset().K, load_gainset(out).K, rtol=1e-6)
 
 
 def test_default_run_beats_table_iv_within_limits(default_run):

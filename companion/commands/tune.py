@@ -32,6 +32,7 @@ from ..analysis import jsonable
 from ..design import DesignError, lqr
 from ..gains import GainSet, GainSetError, save_gainset
 from ..model import ModelError
+from ..paramfiles import ParamFileError, read_param_file, write_param_file
 from ..paths import GAINS_DIR
 from ..tuning import abc_minimize, pso_minimize
 from ..tuning.blas import limit_blas_threads
@@ -171,13 +172,16 @@ def run(args) -> int:
             description=f"{args.algo.upper()}-tuned LQR, objective {objective.name}, space {args.space}, seed {args.seed}",
             provenance=jsonable(provenance))
         save_gainset(gs, out)
-    except (GainSetError, OSError) as exc:
+        # The same gains as a .parm beside it, for MAVProxy / Mission Planner `param load`.
+        parm = write_param_file(out.with_suffix(".parm"), read_param_file(out))
+    except (GainSetError, ParamFileError, OSError) as exc:
         print(f"tune: cannot write {out}: {exc}", file=sys.stderr)
         return 2
+    summary["parm_path"] = str(parm)
     if args.json:
         print(json.dumps(jsonable(summary)))
     else:
-        print(f"wrote {out}")
+        print(f"wrote {out} and {parm.name}")
         print(f"Q = diag({', '.join(f'{v:.5g}' for v in q)}), R = {r:.5g}")
         print(f"K = [{', '.join(f'{v:.4f}' for v in design.K)}]")
         print(f"cost {res.fun:.6g} after {res.nfev} evaluations ({wall:.2f} s); "
