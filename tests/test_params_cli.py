@@ -53,11 +53,13 @@ def test_convert_round_trip_and_committed_parm_files_are_current(tmp_path):
     assert main(["params", "convert", str(tmp_path / "a.params"), str(tmp_path / "b.parm")]) == 0
     assert main(["params", "convert", str(tmp_path / "b.parm"), str(tmp_path / "c.yaml")]) == 0
     np.testing.assert_array_equal(load_gainset(tmp_path / "c.yaml").K, load_gainset(src).K)
-    for stem in ("paper_table_iv", "slung_1kg_3m"):  # these .parm files are generated with `params convert`
-        yaml_file, parm = GAINS_DIR / f"{stem}.yaml", GAINS_DIR / f"{stem}.parm"
-        if parm.exists():
-            assert main(["params", "convert", str(yaml_file), str(tmp_path / parm.name)]) == 0
-            assert (tmp_path / parm.name).read_text() == parm.read_text(), f"{parm} is stale"
+    gain_sets = sorted(GAINS_DIR.glob("*.yaml"))
+    assert len(gain_sets) >= 2
+    for yaml_file in gain_sets:  # every committed gain set has a current .parm made by `params convert`
+        parm = yaml_file.with_suffix(".parm")
+        assert parm.exists(), f"{parm} is missing"
+        assert main(["params", "convert", str(yaml_file), str(tmp_path / parm.name)]) == 0
+        assert (tmp_path / parm.name).read_text() == parm.read_text(), f"{parm} is stale"
 
 
 # -- live -------------------------------------------------------------------------------------------
