@@ -443,7 +443,8 @@ class Runtime:
                 if now >= t_end:
                     break
                 self.tick(now)
-                self._wait(min(self._last_step + 1.5 * self.period, t_end, self._next_heartbeat) - time.monotonic())
+                wake = min(self._last_step + 1.5 * self.period, t_end, self._next_heartbeat, self._stale_deadline())
+                self._wait(wake - time.monotonic())
         finally:
             self.shutdown()
         return 0
@@ -477,7 +478,7 @@ class Runtime:
             self._last_trigger = now
         # Telemetry paces the loop; the timer only fills in when the primary message is late.
         paced = now - self._last_trigger < 2.0 * self.period
-        due = now >= self._last_step + (1.5 if paced else 1.0) * self.period
+        due = now >= self._last_step + (1.5 if paced else 1.0) * self.period or now >= self._stale_deadline()
         if (trigger and now >= self._last_step + 0.3 * self.period) or due:
             if due and not trigger:
                 self.stats["timer_steps"] += 1
@@ -609,6 +610,13 @@ class Runtime:
                 self._handle_incoming(msg, g)
             if not (ours and tc == self.protocol.component_id):
                 self.link.write_raw(msg.get_msgbuf())  # the rest is the autopilot's business
+
+    def _stale_deadline(self) -> float:
+        """While engaged, the moment the telemetry becomes too old to command on (a step is forced then)."""
+        if not self.controller.engaged:
+            return math.inf
+        oldest = min(self._arrival["angle"], self._arrival["position"])
+        return oldest + self.params["PND_TIMEOUT"] - self.period
 
     def _status(self, now: float) -> VehicleStatus:
         hb = self._last_hb

@@ -193,7 +193,8 @@ def test_disengages_on_mode_change_disarm_telemetry_stop_and_survives_nan(sitl, 
     t_stale = texts[5][0]
     last_att = max(m._timestamp for m in msgs if m.get_type() == "ATTITUDE" and m._timestamp < t_stale)
     print(f"telemetry stop: commanding stopped {t_stale - last_att:.3f} s after the last ATTITUDE (PND_TIMEOUT 0.5 s)")
-    assert t_stale - last_att <= 0.5 + 0.02  # 20 ms for scheduling on a loaded machine
+    # A step is forced at the staleness deadline (one 20 ms period early); 20 ms more for a loaded machine.
+    assert 0.5 - 2 * 0.02 <= t_stale - last_att <= 0.5 + 0.02
     # The NaN sample was dropped by the estimator (counted), not turned into a command or a disengagement.
     summary = comp.wait_line("estimator samples:")
     assert int(summary.split("nonfinite=")[1].split()[0]) >= 1, summary
