@@ -78,6 +78,8 @@ __all__ = [
     "load_model",
     "rhs",
     "rk4_step",
+    "rhs_scalar",
+    "rk4_step_scalar",
     "linearize",
     "linearize_2axis",
     "numerical_jacobian",
@@ -280,8 +282,22 @@ def load_model(path: str | Path | None = None) -> PendulumModel:
 
 # -- dynamics -------------------------------------------------------------------
 
+def _swing_accelerations(ax, ay, phi_x, phi_y, w_x, w_y, k, g, sin, cos):
+    """``(phi_x_dd, phi_y_dd)`` from the suspension acceleration: the equations of motion, once.
+
+    Written in the paper's angles (``theta_x = -phi_y``, ``theta_y = phi_x``);
+    ``sin``/``cos`` are numpy's for arrays or :mod:`math`'s for the scalar path.
+    The pendulum's own aerodynamic terms are added by the callers.
+    """
+    tx, ty, txd, tyd = -phi_y, phi_x, -w_y, w_x
+    sx, cx, sy, cy = sin(tx), cos(tx), sin(ty), cos(ty)
+    txdd = k * (ax * sx * sy + ay * cx - g * sx * cy) - sx * cx * tyd * tyd
+    tydd = -k * (ax * cy + g * sy) / cx + 2.0 * (sx / cx) * txd * tyd
+    return tydd, -txdd
+
+
 def rhs(state, u, coeffs: Coefficients, disturbance=0.0) -> np.ndarray:
-    """Time derivative of the two-axis nonlinear model.
+    """Time derivative of the two-axis nonlinear model (vectorised).
 
     Parameters
     ----------
@@ -306,37 +322,70 @@ def rhs(state, u, coeffs: Coefficients, disturbance=0.0) -> np.ndarray:
     vy, wy = state[..., 6], state[..., 7]
     ax = u[..., 0] + c_sv * vx + c_sw * wx
     ay = u[..., 1] + c_sv * vy + c_sw * wy
-
-    # Paper angles: theta_x = -phi_y, theta_y = phi_x.
-    tx, ty = -state[..., 5], state[..., 1]
-    txd, tyd = -wy, wx
-    sx, cx = np.sin(tx), np.cos(tx)
-    sy, cy = np.sin(ty), np.cos(ty)
-    txdd = k * (ax * sx * sy + ay * cx - g * sx * cy) - sx * cx * tyd * tyd
-    tydd = -k * (ax * cy + g * sy) / cx + 2.0 * (sx / cx) * txd * tyd
+    pxdd, pydd = _swing_accelerations(ax, ay, state[..., 1], state[..., 5], wx, wy, k, g, np.sin, np.cos)
 
     out = np.empty(np.broadcast_shapes(state.shape, np.shape(ax) + (8,)))
     out[..., 0] = vx
     out[..., 1] = wx
     out[..., 2] = ax
-    out[..., 3] = tydd + c_pv * vx + c_pw * wx
+    out[..., 3] = pxdd + c_pv * vx + c_pw * wx
     out[..., 4] = vy
     out[..., 5] = wy
     out[..., 6] = ay
-    out[..., 7] = -txdd + c_pv * vy + c_pw * wy
+    out[..., 7] = pydd + c_pv * vy + c_pw * wy
     return out
 
 
 def rk4_step(state, u, dt: float, coeffs: Coefficients, disturbance=0.0) -> np.ndarray:
-    """One classical Runge-Kutta step with the input held over the step.
+    """One classical Runge-Kutta step with the input held over the step (vectorised).
 
-    Shapes as in :func:`rhs`; works on one state or a batch.
+    Shapes as in :func:`rhs`; works on one state or a batch.  For one state
+    in a tight loop (the SITL) :func:`rk4_step_scalar` is several times faster.
     """
     k1 = rhs(state, u, coeffs, disturbance)
     k2 = rhs(state + 0.5 * dt * k1, u, coeffs, disturbance)
     k3 = rhs(state + 0.5 * dt * k2, u, coeffs, disturbance)
     k4 = rhs(state + dt * k3, u, coeffs, disturbance)
     return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+
+
+def rhs_scalar(state, ax_cmd: float, ay_cmd: float, coeffs: Coefficients) -> tuple:
+    """:func:`rhs` for one state in plain floats (no numpy overhead).
+
+    ``state`` is a sequence of 8 floats; ``ax_cmd, ay_cmd`` already include
+    any disturbance.  Returns a tuple of 8 floats.
+    """
+    k, g, c_sv, c_sw, c_pv, c_pw = coeffs
+    _, px, vx, wx, _, py, vy, wy = state
+    ax = ax_cmd + c_sv * vx + c_sw * wx
+    ay = ay_cmd + c_sv * vy + c_sw * wy
+    pxdd, pydd = _swing_accelerations(ax, ay, px, py, wx, wy, k, g, math.sin, math.cos)
+    return (vx, wx, ax, pxdd + c_pv * vx + c_pw * wx, vy, wy, ay, pydd + c_pv * vy + c_pw * wy)
+
+
+def rk4_step_scalar(state, u, dt: float, coeffs: Coefficients, disturbance=(0.0, 0.0)) -> list:
+    """:func:`rk4_step` for one state in plain floats: the SITL's physics step.
+
+    Parameters
+    ----------
+    state : sequence of 8 floats
+    u, disturbance : sequence of 2 floats [m/s^2]
+    dt : float [s]
+    coeffs : Coefficients (floats)
+
+    Returns
+    -------
+    list of 8 floats
+    """
+    ax, ay = float(u[0]) + float(disturbance[0]), float(u[1]) + float(disturbance[1])
+    s0 = [float(v) for v in state]
+    h2 = 0.5 * dt
+    k1 = rhs_scalar(s0, ax, ay, coeffs)
+    k2 = rhs_scalar([s + h2 * d for s, d in zip(s0, k1)], ax, ay, coeffs)
+    k3 = rhs_scalar([s + h2 * d for s, d in zip(s0, k2)], ax, ay, coeffs)
+    k4 = rhs_scalar([s + dt * d for s, d in zip(s0, k3)], ax, ay, coeffs)
+    h6 = dt / 6.0
+    return [s + h6 * (a + 2.0 * (b + c) + d) for s, a, b, c, d in zip(s0, k1, k2, k3, k4)]
 
 
 # -- linear models --------------------------------------------------------------

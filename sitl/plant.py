@@ -1,6 +1,6 @@
 """The simulated vehicle's physics: the one pendulum model plus an inner loop.
 
-The pendulum itself is ``companion.model`` (``rk4_step``; no equations here).
+The pendulum itself is ``companion.model`` (``rk4_step_scalar``; no equations here).
 This module adds what sits between a MAVLink acceleration setpoint and the
 model's input ``u``:
 
@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from companion.model import PendulumModel, rk4_step
+from companion.model import PendulumModel, rk4_step_scalar
 
 __all__ = ["InnerLoopConfig", "InnerLoop", "Disturbance", "Plant", "hold_command"]
 
@@ -102,6 +102,8 @@ def hold_command(pos, vel, hold_pos, kp: float, kd: float) -> np.ndarray:
     With ``kp = kd = 0`` (the rotorcraft default) the hold commands nothing:
     the paper's hover-and-stare, where only the model's own drag acts.
     """
+    if kp == 0.0 and kd == 0.0:
+        return np.zeros(2)  # the rotorcraft default, every physics step: skip the arithmetic
     return -kp * (np.asarray(pos) - np.asarray(hold_pos)) - kd * np.asarray(vel)
 
 
@@ -132,19 +134,19 @@ class Plant:
     # -- state access (NED, suspension point) -------------------------------------
     @property
     def pos(self) -> np.ndarray:
-        return self.state[[0, 4]]
+        return self.state[0::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
 
     @property
     def vel(self) -> np.ndarray:
-        return self.state[[2, 6]]
+        return self.state[2::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
 
     @property
     def phi(self) -> np.ndarray:
-        return self.state[[1, 5]]
+        return self.state[1::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
 
     @property
     def phi_dot(self) -> np.ndarray:
-        return self.state[[3, 7]]
+        return self.state[3::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
 
     @property
     def accel_actual(self) -> np.ndarray:
@@ -162,7 +164,7 @@ class Plant:
         self.a_cmd = np.asarray(a_cmd, dtype=float)
         u = self.inner.step(self.a_cmd, self.dt)
         d = self.disturbance.at(self.t)
-        self.state = rk4_step(self.state, u, self.dt, self.coeffs, d)
+        self.state = np.array(rk4_step_scalar(self.state, u, self.dt, self.coeffs, d))
         self.steps += 1
         self.t = self.steps * self.dt  # no drift from repeated addition
         return self.state

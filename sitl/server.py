@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import gc
 import selectors
 import socket
 import sys
@@ -70,6 +71,7 @@ FTP_ERR_FILE_NOT_FOUND = 10
 REBOOT_SILENCE = 1.0          # s without any message while "rebooting"
 TCP_BACKLOG_LIMIT = 1 << 20   # bytes queued for a client that does not read: drop it
 MAX_TCP_CLIENTS = 32
+CATCH_UP_MAX = 0.2            # s (simulated) of lag caught up in a burst; a longer lag skips slots
 REOPEN_RETRY = 0.5            # s between attempts to reopen endpoints after SIM_LINK_CLOSE
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -320,12 +322,13 @@ class SitlServer:
 
     def _close_links(self, until: float) -> None:
         """SIM_LINK_CLOSE: every socket closed until ``until``, then reopened."""
-        for link in list(self.links):
-            self._drop_link(link)
+        # The listening socket first: a client that sees its link close and reconnects at once must be refused.
         if self.listen_sock is not None:
             self.sel.unregister(self.listen_sock)
             self.listen_sock.close()
             self.listen_sock = None
+        for link in list(self.links):
+            self._drop_link(link)
         self.udp_socks.clear()
         self.faults.link_closed_until = until
 
@@ -432,9 +435,10 @@ class SitlServer:
             if now + 1e-9 >= due:
                 interval = link.intervals[name]
                 link.next_due[name] = _advance(due, interval, now)
-                if noisy and self._behind > interval:
-                    # Catching up after a stall: skip the slot instead of a burst of stale
+                if noisy and self._behind > max(interval, CATCH_UP_MAX):
+                    # Catching up after a long stall: skip the slot instead of a burst of stale
                     # messages, as an overloaded autopilot does (the .tlog keeps every one).
+                    # Short stalls (a busy VM's tens of ms) are caught up, so rates hold.
                     self.stats["late_skipped"] += 1
                     continue
                 nan = name == "ATTITUDE" and link.nan_pending
@@ -740,6 +744,10 @@ class SitlServer:
         dt = self.plant.dt
         self._log_every = max(1, int(round(c.rate_hz / c.log_rate_hz)))
         poll_every = max(1, int(round(0.01 / dt)))   # afap: look at the sockets every 10 ms simulated
+        # Everything built so far lives for the whole run: move it out of the collector's generations so a
+        # collection in the loop stays short (a full one over pymavlink's and numpy's objects stalls ~ms).
+        gc.collect()
+        gc.freeze()
         wall0, sim0 = time.monotonic(), self.now
         while not self._stop:
             if c.duration is not None and self.now >= c.duration - 1e-9:

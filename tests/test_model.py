@@ -129,6 +129,19 @@ def test_batch_equals_scalar_integration(paper):
     np.testing.assert_allclose(s, batch.x[-1, 0], rtol=1e-10, atol=1e-12)
 
 
+def test_scalar_path_equals_vectorised_path(paper):
+    """rk4_step_scalar (plain floats, the SITL's) and rk4_step (numpy) are the same equations."""
+    rng = np.random.default_rng(5)
+    coeffs = paper.coefficients()
+    for _ in range(200):
+        s = rng.normal(scale=[1, 0.6, 1, 1, 1, 0.6, 1, 1], size=8)
+        u, d = rng.normal(size=2), rng.normal(scale=0.2, size=2)
+        np.testing.assert_allclose(M.rhs_scalar(s, u[0] + d[0], u[1] + d[1], coeffs), M.rhs(s, u, coeffs, d),
+                                   rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(M.rk4_step_scalar(s, u, 0.0025, coeffs, d), M.rk4_step(s, u, 0.0025, coeffs, d),
+                                   rtol=1e-13, atol=1e-13)
+
+
 def test_batch_of_model_variations(paper):
     models = [paper, paper.replace(length=1.2), paper.without_damping()]
     coeffs = stack_coefficients(models)
