@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ import numpy as np
 import yaml
 
 from .design import DesignError, check_weights, closed_loop_poles
+from .fileio import atomic_write_text
 from .model import ModelError, PendulumModel, load_model
 from .paths import GAINS_DIR, PARAMS_DIR
 
@@ -404,18 +404,4 @@ def save_gainset(gainset: GainSet, path: str | os.PathLike, model: PendulumModel
         except ModelError as exc:
             raise GainSetError(f"{path}: field 'model': {exc}") from None
     validate_gains(gainset.K, model, where=str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    return atomic_write_text(path, text)

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .fileio import atomic_write_text
 
 __all__ = [
     "ParamFileError",
@@ -50,7 +50,6 @@ __all__ = [
     "read_param_file",
     "write_param_file",
     "file_kind",
-    "atomic_write_text",
 ]
 
 MAV_PARAM_TYPE_INT32 = 6
@@ -439,26 +438,6 @@ def read_param_file(path, *, model=None) -> ParamDocument:
             raise ParamFileError(f"{where}: '# model:' header: {exc}") from None
     check_pnd_params(params, model, where=where, lines=lines)
     return ParamDocument(kind, params, lines, meta, None, where)
-
-
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
 
 
 def write_param_file(path, doc: ParamDocument, *, vehicle_id: int = 1, component_id: int = 191) -> Path:

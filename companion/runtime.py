@@ -128,13 +128,15 @@ def build_param_table(model: PendulumModel, persist_path=None, on_set=None) -> P
 
     specs = []
     for p in PND_PARAMS:
-        validator = gain_validator(p.name) if p.name in GAIN_NAMES else \
-            (enable_validator if p.name == "PND_ENABLE" else None)
-        if p.name == "PND_ENABLE":
+        if p.name in GAIN_NAMES:
+            validator = gain_validator(p.name)
+        elif p.name == "PND_ENABLE":
             def validator(v, _ev=enable_validator):  # noqa: E306
                 if v not in (0.0, 1.0):
                     return f"PND_ENABLE must be 0 or 1, got {v:g}"
                 return _ev(v)
+        else:
+            validator = None
         specs.append(ParamSpec(p.name, p.default, minimum=p.minimum, maximum=p.maximum, units=p.units,
                                description=p.description, validator=validator, on_set=on_set))
     table = ParamTable(specs, persist_path=persist_path)

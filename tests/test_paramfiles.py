@@ -139,12 +139,12 @@ def test_read_refuses_unknown_extension_and_missing_file(tmp_path):
 def test_failed_write_leaves_existing_file(tmp_path, monkeypatch):
     out = tmp_path / "g.parm"
     out.write_text("PND_KX1 1\n")
-    import companion.paramfiles as pf
+    import companion.fileio as fileio
 
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(pf.os, "replace", boom)
+    monkeypatch.setattr(fileio.os, "replace", boom)
     with pytest.raises(OSError):
         write_param_file(out, read_param_file(TABLE_IV))
     assert out.read_text() == "PND_KX1 1\n"

@@ -25,8 +25,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .. import __version__
 from ..analysis import jsonable
 from ..design import DesignError, lqr

@@ -32,11 +32,12 @@ import json
 import math
 import os
 import struct
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ..fileio import atomic_write_text
 
 __all__ = [
     "REAL32",
@@ -231,24 +232,12 @@ class ParamTable:
 
     # -- persistence -------------------------------------------------------------
     def save(self, path: str | os.PathLike | None = None) -> None:
-        """Write ``{name: value}`` as JSON via a temporary file and ``os.replace``."""
+        """Write ``{name: value}`` as JSON, atomically."""
         path = Path(path) if path is not None else self.persist_path
         if path is None:
             raise ParamError("no persistence file configured")
         data = json.dumps({n: self._values[n] for n in self._names}, indent=1, sort_keys=False)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(data + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        atomic_write_text(path, data + "\n")
 
     def _load(self) -> None:
         where = str(self.persist_path)
