@@ -21,6 +21,7 @@ Both run the stub as a separate process on free loopback ports.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import socket
 import subprocess
@@ -114,8 +115,34 @@ def real_time_factor(rate_hz: float, sim_s: float) -> tuple[float, int]:
     return (s[-1, 1] - s[0, 1]) / (s[-1, 0] - s[0, 0]), len(samples)
 
 
+PROBE = """
+import sys, time
+period, n = 0.020, int(float(sys.argv[1]) / 0.020)
+t0 = time.monotonic(); due = t0; last = None; dev = []
+for _ in range(n):
+    due += period
+    while True:
+        left = due - time.monotonic()
+        if left <= 0:
+            break
+        time.sleep(left)
+    now = time.monotonic()
+    if last is not None:
+        dev.append(abs(now - last - period) * 1e3)
+    last = now
+dev.sort()
+print(dev[len(dev) // 2], dev[int(0.99 * (len(dev) - 1))], dev[-1])
+"""
+
+
 def jitter(wall_s: float):
+    """ATTITUDE arrival intervals at 1x, and a concurrent probe process's own 20 ms period deviations.
+
+    The probe is the machine's floor measured at the same time: a process that
+    does nothing but keep a 20 ms period on absolute deadlines.
+    """
     proc, client = start_stub("--speedup", "1")
+    probe = subprocess.Popen([sys.executable, "-c", PROBE, str(wall_s + 1.0)], stdout=subprocess.PIPE, text=True)
     arrivals, stamps = [], []
     try:
         client.set_rate(M.MAVLINK_MSG_ID_ATTITUDE, 50)
@@ -128,9 +155,15 @@ def jitter(wall_s: float):
     finally:
         client.close()
         stop(proc)
+        try:
+            probe_out, _ = probe.communicate(timeout=wall_s + 10.0)
+        except subprocess.TimeoutExpired:
+            probe.kill()
+            probe_out = ""
     a = np.array(arrivals)
     keep = a > a[0] + 1.0                                    # the first second carries the 4 Hz default
-    return np.diff(a[keep]), np.diff(np.array(stamps)[keep])
+    floor = [float(v) for v in probe_out.split()] if probe_out.strip() else [math.nan] * 3
+    return np.diff(a[keep]), np.diff(np.array(stamps)[keep]), floor
 
 
 def open_loop_swing(sim_s: float = 25.0):
@@ -183,13 +216,15 @@ def main(argv=None) -> int:
         print(f"real-time factor, afap, {r:5.0f} Hz physics, telemetry 50 Hz  {rtf:7.1f}x  "
               f"({n} ATTITUDE received; {verdict} the {TARGET_RTF:.0f}x target)")
 
-    gaps, stamp_gaps = jitter(args.jitter_s)
+    gaps, stamp_gaps, floor = jitter(args.jitter_s)
     dev_ms = np.abs(gaps - 0.020) * 1e3
     p50, p99, worst = np.percentile(dev_ms, 50), np.percentile(dev_ms, 99), dev_ms.max()
     print(f"1x ATTITUDE 50 Hz: {len(gaps)} intervals, mean {gaps.mean() * 1e3:.3f} ms, "
           f"time_boot_ms spacing {np.unique(stamp_gaps).tolist()} ms")
     print(f"1x period jitter |interval - 20 ms|: p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {worst:.3f} ms  "
           f"({'meets' if p99 < TARGET_P99_MS else 'MISSES'} p99 < {TARGET_P99_MS} ms)")
+    print(f"machine floor at the same time, a 20 ms periodic probe process: p50 {floor[0]:.3f} ms, "
+          f"p99 {floor[1]:.3f} ms, max {floor[2]:.3f} ms  (stub p99 / probe p99 = {p99 / floor[1]:.2f})")
     base = machine_wakeup_jitter(int(min(args.jitter_s, 10.0) / 0.02))
     print(f"machine baseline, plain sleep(20 ms) oversleep: p50 {np.percentile(base, 50):.3f} ms, "
           f"p99 {np.percentile(base, 99):.3f} ms, max {base.max():.3f} ms  (load average {os.getloadavg()[0]:.2f})")

@@ -89,8 +89,11 @@ class Disturbance:
     gust_direction: float = 0.0
 
     def at(self, t: float) -> np.ndarray:
+        """The disturbance at simulated time ``t`` [s] (2,); do not modify the array returned."""
+        if not self.gust_amp:
+            return self.constant  # every physics step: no copy when there is no gust
         d = np.array(self.constant, dtype=float)
-        if self.gust_amp and self.gust_period > 0.0:
+        if self.gust_period > 0.0:
             g = self.gust_amp * math.sin(2.0 * math.pi * t / self.gust_period)
             d += g * np.array([math.cos(self.gust_direction), math.sin(self.gust_direction)])
         return d

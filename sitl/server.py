@@ -194,6 +194,7 @@ class SitlServer:
         self.addresses: dict = {}
         self.stats = {"steps": 0, "overruns": 0, "bad_packets": 0, "rx_packets": 0, "ignored": 0, "late_skipped": 0}
         self._behind = 0.0
+        self._poll_every = 1
         self._stop = False
         self._opened = False
         self.plant.kick(*c.swing)
@@ -431,6 +432,8 @@ class SitlServer:
 
     def _telemetry(self, link: Link, now: float) -> None:
         noisy = link.kind != "log"
+        if link.next_due and now + 1e-9 < min(link.next_due.values()) and self.cfg.vehicle != "slung":
+            return  # most physics steps: nothing due on this link
         for name, due in list(link.next_due.items()):
             if now + 1e-9 >= due:
                 interval = link.intervals[name]
@@ -728,10 +731,14 @@ class SitlServer:
         for text in events:
             self.statustext_all(text)
         silent = self.faults.silent(self.now)
+        # Paced: every step's messages leave at once (timing fidelity).  As fast as possible:
+        # sends are batched to the I/O polls, a syscall per 10 ms simulated instead of per step.
+        flush = self.cfg.speedup is not None or self.stats["steps"] % self._poll_every == 0
         for link in list(self.links):
             if not silent:
                 self._telemetry(link, self.now)
-            self._flush(link)
+            if flush:
+                self._flush(link)
         if self.log_link is not None:
             self._telemetry(self.log_link, self.now)
         if self.csv is not None and self.stats["steps"] % self._log_every == 0:
@@ -743,7 +750,7 @@ class SitlServer:
         c = self.cfg
         dt = self.plant.dt
         self._log_every = max(1, int(round(c.rate_hz / c.log_rate_hz)))
-        poll_every = max(1, int(round(0.01 / dt)))   # afap: look at the sockets every 10 ms simulated
+        poll_every = self._poll_every = max(1, int(round(0.01 / dt)))   # afap: sockets every 10 ms simulated
         # Everything built so far lives for the whole run: move it out of the collector's generations so a
         # collection in the loop stays short (a full one over pymavlink's and numpy's objects stalls ~ms).
         gc.collect()
