@@ -155,7 +155,7 @@ def _record(client, seconds: float, engaged, tty: bool):
             next_line = time.monotonic() + 0.1
             line = (f"{client.mode:>8} {'armed' if client.armed else 'disarmed':8} "
                     f"{'ENGAGED' if engaged() else 'idle   '} phi=({client.phi[0]:+.4f},{client.phi[1]:+.4f}) rad "
-                    f"x=({client.pos[0]:+.3f},{client.pos[1]:+.3f}) m u=({client.u[0]:+.2f},{client.u[1]:+.2f}) m/s^2")
+                    f"pos_ned=({client.pos[0]:+.3f},{client.pos[1]:+.3f}) m u=({client.u[0]:+.2f},{client.u[1]:+.2f}) m/s^2")
             print(line, end="\r" if tty else "\n", flush=True)
     if tty:
         print()
