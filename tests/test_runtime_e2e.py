@@ -64,7 +64,8 @@ def test_table_iv_settles_within_linear_prediction_plus_half_second_and_a_tuned_
     comp.wait_line("autopilot system 1")
     # It read GUID_OPTIONS (the stub's is 0) and says in plain words that GUIDED will fight the damper.
     assert "bit(s) 4, 5 clear" in comp.wait_line("GUID_OPTIONS = 0")
-    att, _ = _kick_and_record(c, comp, duration=4.0)
+    # 5 s of wall time: room for a stalled machine's catch-up before the ~2.8 s settling.
+    att, _ = _kick_and_record(c, comp, duration=5.0)
     settle, peak = _settle_after_kick(att)
     predicted = _linear_prediction(load_gainset(GAINS_DIR / "paper_table_iv.yaml").K[0])
     print(f"Table IV from 0.05 rad: settled into {BAND} rad in {settle:.2f} s over MAVLink "
@@ -254,7 +255,7 @@ def test_px4_personality_engages_in_offboard(sitl, companion):
     set_mode(c, PX4_OFFBOARD)
     comp.wait_line("PND: engaged", 3)
     sim_param(c, "SIM_SWING_X", 0.05)
-    att, _ = swing_series(c, 3.5)
+    att, _ = swing_series(c, 5.0)  # wall time: room for a stalled machine's catch-up
     settle, _ = _settle_after_kick(att)
     print(f"PX4 OFFBOARD: Table IV swing settled into {BAND} rad in {settle:.2f} s")
     assert settle < 3.5
