@@ -24,6 +24,6 @@ def test_live_demo_damps_the_swing_and_writes_the_plot(tmp_path):
     assert predicted == pytest.approx(2.83, abs=0.05)      # Table IV from 0.05 rad on eq. 9
     assert measured <= predicted + 0.5
     peak = float(re.search(r"peak commanded acceleration: ([0-9.]+) m/s\^2", out).group(1))
-    assert 0.1 < peak <= 0.79
+    assert peak == pytest.approx(15.64 * 0.05, abs=0.03)  # Table IV's k_phi times the kick, seen at 50 Hz
     png = tmp_path / "demo_swing.png"
     assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -194,7 +194,7 @@ def _live(args) -> int:
             client = _Client(url)
             if client.wait("HEARTBEAT", timeout=10) is None:
                 raise RuntimeError("no heartbeat from the SITL stub")
-            client.streams({"ATTITUDE": 50, "LOCAL_POSITION_NED": 50, "POSITION_TARGET_LOCAL_NED": 10})
+            client.streams({"ATTITUDE": 50, "LOCAL_POSITION_NED": 50, "POSITION_TARGET_LOCAL_NED": 50})
             deadline = time.monotonic() + 20
             while not any("autopilot system" in ln for ln in lines):
                 if time.monotonic() > deadline or comp.poll() is not None:
