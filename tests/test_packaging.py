@@ -23,8 +23,9 @@ def installed(tmp_path_factory):
                    capture_output=True)
     wheel = next((tmp / "dist").glob("pendulum_companion-*.whl"))
     prefix = tmp / "prefix"
-    subprocess.run([*pip, "install", "--no-deps", "--no-compile", "--prefix", str(prefix), str(wheel)],
-                   check=True, timeout=300, capture_output=True)
+    # --ignore-installed: without it pip uninstalls this environment's (editable) copy first.
+    subprocess.run([*pip, "install", "--no-deps", "--no-compile", "--ignore-installed", "--prefix", str(prefix),
+                    str(wheel)], check=True, timeout=300, capture_output=True)
     site = next(prefix.glob("lib/python*/site-packages"))
     env = dict(os.environ, PYTHONPATH=str(site), MPLBACKEND="Agg")
     env.pop("PENDULUM_PARAMS_DIR", None)
@@ -34,6 +35,10 @@ def installed(tmp_path_factory):
 def run(env, cwd, *args):
     return subprocess.run([sys.executable, "-m", "companion", *args], env=env, cwd=cwd, capture_output=True,
                           text=True, timeout=120)
+
+
+def test_the_test_environment_keeps_its_own_install(installed):
+    assert (Path(sys.executable).parent / "pendulum-companion").exists()
 
 
 def test_installed_package_uses_its_shared_params(installed):
