@@ -6,12 +6,9 @@ plain pymavlink client and MAVProxy talk to over real UDP.
 """
 
 import os
-import queue
 import subprocess
 import sys
-import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,6 +20,7 @@ from companion.model import load_model
 from companion.paramfiles import GAIN_NAMES, PND_PARAMS, format_parm, parse_qgc, read_param_file
 from companion.paths import GAINS_DIR, MODEL_DIR
 from companion_helpers import companion  # noqa: F401
+from mavproxy_helpers import MAVPROXY, Mavproxy
 from sitl_helpers import REPO, free_udp_port, sitl  # noqa: F401
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -30,7 +28,6 @@ from pymavlink import mavutil  # noqa: E402
 
 M = mavutil.mavlink
 SLUNG = GAINS_DIR / "slung_1kg_3m.yaml"
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 
 
 # -- offline (in-process: pure file handling, no sockets) ----------------------------------------
@@ -194,55 +191,19 @@ def test_mavproxy_param_load_against_the_companion(sitl, companion, tmp_path):
     _start(stub, companion, port, tmp_path / "pnd.json")
     parm = tmp_path / "limits.parm"
     parm.write_text("# written for MAVProxy\nPND_ACC_MAX,1.5\nPND_ANG_MAX 0.4\n")
-    proc = subprocess.Popen([sys.executable, str(MAVPROXY), "--master", f"udpout:127.0.0.1:{port}", "--nodtr",
-                             "--target-system", "1", "--target-component", "191",
-                             "--default-modules", "param,cmdlong", "--cmd", "set param_ftp 0"],
-                            cwd=tmp_path, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, bufsize=1)
-    q: queue.Queue = queue.Queue()
-
-    def reader():
-        for line in iter(proc.stdout.readline, ""):
-            q.put(line.rstrip())
-        q.put(None)
-
-    threading.Thread(target=reader, daemon=True).start()
-    seen: list = []
-
-    def wait(needle, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = q.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if line is None:
-                return False
-            seen.append(line)
-            if needle in line:
-                return True
-        return False
-
-    try:
-        assert wait(f"Received {len(PND_PARAMS)} parameters", 30), seen
-        proc.stdin.write(f"param load {parm}\n")
-        proc.stdin.flush()
-        assert wait("Loaded 2 parameters", 10), "\n".join(seen)
+    with Mavproxy(["--master", f"udpout:127.0.0.1:{port}", "--target-system", "1", "--target-component", "191",
+                   "--default-modules", "param,cmdlong", "--cmd", "set param_ftp 0"], tmp_path) as gcs:
+        assert gcs.wait(f"Received {len(PND_PARAMS)} parameters", 30), gcs.seen
+        gcs.send(f"param load {parm}")
+        assert gcs.wait("Loaded 2 parameters", 10), gcs.transcript()
         # A whole gain set as a ground station loads it: damper off, load the .parm, damper on.
-        proc.stdin.write("param set PND_ENABLE 0\n")
-        proc.stdin.flush()
+        gcs.send("param set PND_ENABLE 0")
         time.sleep(0.5)
-        proc.stdin.write(f"param load {GAINS_DIR / 'slung_1kg_3m.parm'}\n")
-        proc.stdin.flush()
-        assert wait("Loaded 8 parameters", 10), "\n".join(seen)
+        gcs.send(f"param load {GAINS_DIR / 'slung_1kg_3m.parm'}")
+        assert gcs.wait("Loaded 8 parameters", 10), gcs.transcript()
         time.sleep(0.5)
-        proc.stdin.write("param set PND_ENABLE 1\n")
-        proc.stdin.flush()
+        gcs.send("param set PND_ENABLE 1")
         time.sleep(0.5)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(10)
     got = _fetch(port)
     assert got["PND_ACC_MAX"] == 1.5 and got["PND_ANG_MAX"] == pytest.approx(0.4)
     np.testing.assert_array_equal(np.float32([got[n] for n in GAIN_NAMES]),
