@@ -23,7 +23,6 @@ import math
 import os
 import re
 import select
-import signal
 import socket
 import subprocess
 import sys
@@ -35,6 +34,8 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+
+from companion.process import stop_process  # noqa: E402
 
 M = mavutil.mavlink
 REPO = Path(__file__).resolve().parent.parent
@@ -147,13 +148,7 @@ def measure(rate: float, seconds: float, warmup: float = 3.0) -> dict:
                     latencies.append(arrivals[0] - sent)
             cpu = (cpu_seconds(proc.pid) - cpu0) / (time.monotonic() - wall0)
         finally:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-                try:
-                    proc.wait(5)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(5)
+            stop_process(proc)
             peer.mav.close()
         inside = next((ln.split("companion: ", 1)[1].strip() for ln in Path(tmp, "err").read_text().splitlines()
                        if "telemetry-to-setpoint inside" in ln), "not reported")

@@ -34,6 +34,8 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as M  # noqa: E402
 
+from companion.process import stop_process  # noqa: E402
+
 REPO = Path(__file__).resolve().parent.parent
 TARGET_RTF = 100.0
 TARGET_P99_MS = 2.0
@@ -89,16 +91,6 @@ def start_stub(*args):
     raise RuntimeError("pendulum-sitl did not start")
 
 
-def stop(proc):
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
-
-
 def real_time_factor(rate_hz: float, sim_s: float) -> tuple[float, int]:
     proc, client = start_stub("--afap", "--rate-hz", str(rate_hz), "--duration", str(sim_s))
     samples = []
@@ -110,7 +102,7 @@ def real_time_factor(rate_hz: float, sim_s: float) -> tuple[float, int]:
             samples += [(t, m.time_boot_ms / 1000.0) for t, m in client.read(1.0) if m.get_type() == "ATTITUDE"]
     finally:
         client.close()
-        stop(proc)
+        stop_process(proc, 10.0)
     s = np.array(samples[len(samples) // 10:])     # skip the start-up transient
     return (s[-1, 1] - s[0, 1]) / (s[-1, 0] - s[0, 0]), len(samples)
 
@@ -154,7 +146,7 @@ def jitter(wall_s: float):
                     stamps.append(m.time_boot_ms)
     finally:
         client.close()
-        stop(proc)
+        stop_process(proc, 10.0)
         try:
             probe_out, _ = probe.communicate(timeout=wall_s + 10.0)
         except subprocess.TimeoutExpired:
@@ -183,7 +175,7 @@ def open_loop_swing(sim_s: float = 25.0):
                     pitch.append(m.pitch)
     finally:
         client.close()
-        stop(proc)
+        stop_process(proc, 10.0)
     x0 = np.zeros(8)
     x0[1] = 0.05
     traj = simulate(load_model(), x0[None], duration=sim_s, dt=0.0025)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import re
-import signal
 import subprocess
 import sys
 import threading
@@ -20,6 +19,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 import pytest  # noqa: E402
+
+from companion.process import stop_process  # noqa: E402
 
 from sitl_helpers import REPO, command, recv  # noqa: E402
 
@@ -70,13 +71,7 @@ class CompanionProcess:
             pytest.fail("companion did not exit in time:\n" + "\n".join(self.lines))
 
     def stop(self, timeout: float = 5.0) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout)
+        stop_process(self.proc, timeout)
         self._reader.join(2.0)
 
     def sent(self, kinds=None) -> list:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import selectors
-import signal
 import socket
 import subprocess
 import sys
@@ -30,6 +29,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 import pytest  # noqa: E402
+
+from companion.process import stop_process  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SITL_CMD = [sys.executable, "-m", "sitl"]
@@ -83,13 +84,7 @@ class SitlProcess:
 
     def stop(self, timeout: float = 5.0) -> str:
         """SIGTERM, then SIGKILL if needed (by PID); returns stderr text."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout)
+        stop_process(self.proc, timeout)
         if not self._err.closed:
             self._err.seek(0)
             self.stderr_text = self._err.read().decode(errors="replace")

@@ -22,13 +22,14 @@ import argparse
 import os
 import re
 import selectors
-import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+
+from ..process import stop_process
 
 __all__ = ["register", "run"]
 
@@ -66,16 +67,6 @@ def _start_sitl(repo: Path):
         sel.close()
     proc.kill()
     raise RuntimeError("the SITL stub did not start (no READY line within 20 s)")
-
-
-def _stop(proc) -> None:
-    if proc is not None and proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 class _Client:
@@ -231,8 +222,8 @@ def _live(args) -> int:
         print(f"pendulum-companion demo: error: {exc}", file=sys.stderr)
         return 1
     finally:
-        _stop(comp)
-        _stop(sitl)
+        stop_process(comp)
+        stop_process(sitl)
 
     ol, cl = np.array(open_loop), np.array(closed)
     i_ol = int(np.nonzero(np.abs(ol[:, 1]) > 0.8 * KICK)[0][0])
