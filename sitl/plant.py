@@ -135,21 +135,22 @@ class Plant:
         self.steps = 0
 
     # -- state access (NED, suspension point) -------------------------------------
+    # Slices + copy, read every physics step: a fraction of fancy indexing's cost.
     @property
     def pos(self) -> np.ndarray:
-        return self.state[0::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
+        return self.state[0::4].copy()
 
     @property
     def vel(self) -> np.ndarray:
-        return self.state[2::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
+        return self.state[2::4].copy()
 
     @property
     def phi(self) -> np.ndarray:
-        return self.state[1::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
+        return self.state[1::4].copy()
 
     @property
     def phi_dot(self) -> np.ndarray:
-        return self.state[3::4].copy()  # slice + copy: a fraction of fancy indexing's cost per step
+        return self.state[3::4].copy()
 
     @property
     def accel_actual(self) -> np.ndarray:

@@ -62,6 +62,23 @@ def _err(text: str) -> None:
     print(f"pendulum-companion params: error: {text}", file=sys.stderr)
 
 
+def _write(path, doc, **ids) -> bool:
+    """Write ``doc`` to ``path`` (format from the extension); False after saying why on stderr."""
+    from ..gains import GainSetError
+    from ..paramfiles import ParamFileError, file_kind, write_param_file
+
+    try:
+        file_kind(path)
+        write_param_file(path, doc, **ids)
+    except (ParamFileError, GainSetError) as exc:
+        _err(str(exc))
+        return False
+    except OSError as exc:
+        _err(f"{path}: {exc.strerror or exc}")
+        return False
+    return True
+
+
 def _model(args):
     from ..model import load_model
 
@@ -91,20 +108,10 @@ def _validate(args) -> int:
 
 
 def _convert(args) -> int:
-    from ..gains import GainSetError
-    from ..paramfiles import ParamFileError, file_kind, write_param_file
-
     doc = _read(args.input, args)
     if doc is None:
         return 2
-    try:
-        file_kind(args.output)
-        write_param_file(args.output, doc)
-    except (ParamFileError, GainSetError) as exc:
-        _err(str(exc))
-        return 2
-    except OSError as exc:
-        _err(f"{args.output}: {exc.strerror or exc}")
+    if not _write(args.output, doc):
         return 2
     print(f"wrote {args.output} ({len(doc.params)} parameters from {args.input})")
     return 0
@@ -186,10 +193,9 @@ def _rollback(client, sent, current) -> list[str]:
 
 
 def _download(args) -> int:
-    from ..gains import GainSetError
     from ..mavlink.link import LinkError
     from ..mavlink.paramclient import ParamClient
-    from ..paramfiles import ParamDocument, ParamFileError, format_parm, write_param_file
+    from ..paramfiles import ParamDocument, format_parm
 
     try:
         client = ParamClient(args.connect, target_system=args.target_system)
@@ -215,13 +221,7 @@ def _download(args) -> int:
         sys.stdout.write(format_parm(params, meta))
         return 0
     doc = ParamDocument("parm", params, {}, meta, None, args.output)
-    try:
-        write_param_file(args.output, doc, vehicle_id=client.target_system, component_id=client.target_component)
-    except (ParamFileError, GainSetError) as exc:
-        _err(str(exc))
-        return 2
-    except OSError as exc:
-        _err(f"{args.output}: {exc.strerror or exc}")
+    if not _write(args.output, doc, vehicle_id=client.target_system, component_id=client.target_component):
         return 2
     print(f"wrote {args.output} ({len(params)} parameters)")
     return 0
